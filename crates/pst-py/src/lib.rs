@@ -1,0 +1,17 @@
+//! `pst._native`: the Python face of the pure crates. Each domain has its own small
+//! binding file; every call passes [`gate::gate`], which releases the GIL, catches
+//! panics and maps errors to Python exceptions.
+
+mod gate;
+mod pusht;
+mod transforms;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    transforms::register(m)?;
+    pusht::register(m)?;
+    Ok(())
+}
