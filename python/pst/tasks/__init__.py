@@ -1,0 +1,27 @@
+"""The registry of tasks, one per `--env` name; modules load lazily so that, say,
+PushT works without importing MuJoCo."""
+
+from __future__ import annotations
+
+import importlib
+
+from pst.tasks.base import BatchEnv, Split, Task
+
+_TASKS = {
+    "rust-pusht": "pst.tasks.pusht:RustPushTTask",
+    "metaworld-pickplace": "pst.tasks.metaworld:PickPlaceTask",
+    "metaworld-assembly": "pst.tasks.metaworld:AssemblyTask",
+}
+
+TASK_NAMES = tuple(_TASKS)
+
+
+def get_task(name: str) -> Task:
+    """The task registered as `name` (one of `TASK_NAMES`)."""
+    if name not in _TASKS:
+        raise ValueError(f"env: unknown task {name!r}; choose one of {', '.join(TASK_NAMES)}")
+    module, cls = _TASKS[name].split(":")
+    return getattr(importlib.import_module(module), cls)()
+
+
+__all__ = ["BatchEnv", "Split", "Task", "TASK_NAMES", "get_task"]

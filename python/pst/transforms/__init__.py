@@ -1,0 +1,1 @@
+"""Frame changes and problem spaces (P, T1, T2)."""
