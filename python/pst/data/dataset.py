@@ -28,18 +28,20 @@ back to the same float64, so a round trip is bit-exact.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import secrets
+import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from mcap.records import Channel, Header, Message, Metadata
+from mcap.records import Channel, Footer, Header, Message, Metadata
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 from pst import __version__
 from pst.data.episode import Episode
@@ -365,10 +367,11 @@ def read_dataset(path: str | os.PathLike[str]) -> Dataset:
 
 
 def _read(stream: Any, path: Path) -> Dataset:
+    data = stream.read()
     topics: dict[int, str] = {}
     raw: dict[str, list[bytes]] = {STEP_TOPIC: [], EPISODE_TOPIC: []}
     record: dict[str, str] | None = None
-    for rec in StreamReader(stream, validate_crcs=True).records:
+    for rec in StreamReader(io.BytesIO(data), validate_crcs=True).records:
         if isinstance(rec, Message):
             topic = topics.get(rec.channel_id)
             if topic in raw:
@@ -379,6 +382,8 @@ def _read(stream: Any, path: Path) -> Dataset:
             record = dict(rec.metadata)
         elif isinstance(rec, Header) and rec.profile != PROFILE:
             raise DatasetError(f"{path}: not a pst dataset (MCAP profile {rec.profile!r}, expected {PROFILE!r})")
+        elif isinstance(rec, Footer):
+            _check_summary_crc(data, rec, path)
     if record is None:
         raise DatasetError(f"{path}: not a pst dataset (no {METADATA_NAME!r} metadata record)")
     metadata = _parse_metadata(record, path)
@@ -426,6 +431,14 @@ def _read(stream: Any, path: Path) -> Dataset:
             )
         )
     return Dataset(episodes=episodes, metadata=metadata)
+
+
+def _check_summary_crc(data: bytes, footer: Footer, path: Path) -> None:
+    # The stream reader checks the data section only; the summary (indices other readers seek
+    # with) has its own CRC, over its start up to the footer's summary_crc field.
+    crc_end = len(data) - len(MCAP0_MAGIC) - 4
+    if footer.summary_start and footer.summary_crc and zlib.crc32(data[footer.summary_start : crc_end]) != footer.summary_crc:
+        raise DatasetError(f"{path}: summary section CRC mismatch (corrupt file)")
 
 
 def _parse_metadata(record: dict[str, str], path: Path) -> DatasetMetadata:
