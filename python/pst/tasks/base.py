@@ -12,6 +12,7 @@ from pst.transforms.observation import Observation
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
+    from pst.data.dataset import Layout
     from pst.data.episode import Episode
     from pst.transforms import ProblemSpace
 
@@ -45,6 +46,19 @@ class Task(abc.ABC):
     n_demos: int
     n_eval_id: int
     n_eval_ood: int
+    layout: "Layout"
+    """What each number of the task's episodes means (names, pose group, control period);
+    recorded in its datasets."""
+
+    def params(self) -> dict:
+        """The task's parameters (JSON values), recorded in the metadata of its datasets."""
+        return {
+            "horizon": self.horizon,
+            "default_lam": self.default_lam,
+            "n_demos": self.n_demos,
+            "n_eval_id": self.n_eval_id,
+            "n_eval_ood": self.n_eval_ood,
+        }
 
     @abc.abstractmethod
     def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> "ProblemSpace":
