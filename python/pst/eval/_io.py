@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import secrets
 from pathlib import Path
 from typing import Any, Callable, IO
 
@@ -16,22 +16,23 @@ def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) ->
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    # Opened by name rather than with mkstemp so that the file gets the umask's permissions, not 0600.
+    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(tmp, "xb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     return path
 
 
 def write_json_atomic(path: str | os.PathLike, payload: Any) -> Path:
-    """Write `payload` as indented JSON, atomically."""
-    data = (json.dumps(payload, indent=1, allow_nan=True) + "\n").encode()
+    """Write `payload` as indented, strict JSON (NaN refused), atomically."""
+    data = (json.dumps(payload, indent=1, allow_nan=False) + "\n").encode()
     return write_atomic(path, lambda f: f.write(data))
 
 

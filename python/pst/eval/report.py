@@ -95,9 +95,14 @@ def _per_seed_means(rows: list[dict], metric: str) -> np.ndarray:
     return np.array([np.mean([float(r[metric]) for r in rows if r["seed"] == s]) for s in seeds])
 
 
+def _finite_or_none(x: float) -> float | None:
+    # results.json stays strict JSON: an undefined statistic (one seed's std) is null, not NaN.
+    return float(x) if np.isfinite(x) else None
+
+
 def summary(records: list[dict]) -> list[dict[str, Any]]:
     """Per `(space, lam)`: for each split and metric, the mean over each seed's episodes, then
-    the mean and sample std of those across seeds."""
+    the mean and sample std of those across seeds (None where undefined: std of one seed)."""
     out = []
     for space, lam in variants(records):
         rows = _select(records, space, lam)
@@ -112,7 +117,7 @@ def summary(records: list[dict]) -> list[dict[str, Any]]:
             entry[split] = {"episodes_per_seed": len(split_rows) // max(len(entry["seeds"]), 1)}
             for metric in METRICS:
                 mean, std = across_seeds(_per_seed_means(split_rows, metric)) if split_rows else (np.nan, np.nan)
-                entry[split][metric] = {"mean": float(mean), "std": float(std)}
+                entry[split][metric] = {"mean": _finite_or_none(mean), "std": _finite_or_none(std)}
         out.append(entry)
     return out
 
@@ -204,11 +209,11 @@ def plot_lambda_ablation(records: list[dict], path: str | os.PathLike, title: st
     return save_figure(fig, path)
 
 
-def _fmt(stat: dict[str, float], digits: int) -> str:
+def _fmt(stat: dict[str, float | None], digits: int) -> str:
     mean, std = stat["mean"], stat["std"]
-    if np.isnan(mean):
+    if mean is None:
         return "n/a"
-    return f"{mean:.{digits}f} ± {std:.{digits}f}" if not np.isnan(std) else f"{mean:.{digits}f} (1 seed)"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}" if std is not None else f"{mean:.{digits}f} (1 seed)"
 
 
 def summary_markdown(rows: list[dict[str, Any]]) -> str:
