@@ -1,0 +1,7 @@
+"""`python -m pst`: the `pst` command."""
+
+import sys
+
+from pst.cli import main
+
+sys.exit(main())
