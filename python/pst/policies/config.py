@@ -1,0 +1,158 @@
+"""Typed, frozen configurations of the policies, with the papers' values as defaults.
+
+Each config holds the network, its normalisation and its optimiser preset, so that one
+training loop serves every policy. Defaults are the PushT values of the paper's appendix
+(MLP) and of Chi et al.'s low-dimensional transformer Diffusion Policy; the task's profile
+overrides what differs (Meta-World: horizon 10, attention dropout 0.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Literal, Union
+
+from pst.policies.normalizer import NormMode
+
+LRSchedule = Literal["constant", "cosine"]
+
+
+def _check_common(cfg: "MLPConfig | DiffusionConfig") -> None:
+    if cfg.history < 1:
+        raise ValueError(f"history: expected >= 1, got {cfg.history}")
+    if cfg.chunk < 1:
+        raise ValueError(f"chunk: expected >= 1, got {cfg.chunk}")
+    if not 1 <= cfg.n_action_steps <= cfg.chunk:
+        raise ValueError(f"n_action_steps: expected 1..chunk={cfg.chunk}, got {cfg.n_action_steps}")
+    if cfg.lr <= 0:
+        raise ValueError(f"lr: expected > 0, got {cfg.lr}")
+    if cfg.weight_decay < 0:
+        raise ValueError(f"weight_decay: expected >= 0, got {cfg.weight_decay}")
+    if cfg.warmup_steps < 0:
+        raise ValueError(f"warmup_steps: expected >= 0, got {cfg.warmup_steps}")
+
+
+@dataclass(frozen=True)
+class MLPConfig:
+    """Deterministic MLP behavioural cloning (the paper's appendix, Table "MLP BC")."""
+
+    type: Literal["mlp"] = "mlp"
+    hidden_layers: int = 5
+    """Number of hidden layers."""
+    hidden_dim: int = 512
+    """Width of every hidden layer."""
+    dropout: float = 0.05
+    """Dropout probability after each hidden ReLU."""
+    history: int = 1
+    """T_X: observation steps the policy sees."""
+    chunk: int = 1
+    """T_A: action steps it predicts."""
+    n_action_steps: int = 1
+    """Action steps executed before the policy is asked again."""
+    normalization: NormMode = "standard"
+    """Inputs and targets to zero mean, unit std, as the paper does."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    weight_decay: float = 1e-5
+    """The paper's L2 regularisation weight, applied as Adam's (coupled) weight decay: the
+    gradient of `weight_decay / 2 * ||theta||^2` is added to every parameter's gradient."""
+    lr_schedule: LRSchedule = "constant"
+    """The paper gives a fixed learning rate."""
+    warmup_steps: int = 0
+    ema: bool = False
+    """The paper evaluates the trained weights themselves."""
+    ema_power: float = 0.75
+    ema_max_decay: float = 0.9999
+
+    def __post_init__(self) -> None:
+        _check_common(self)
+        if self.hidden_layers < 1 or self.hidden_dim < 1:
+            raise ValueError(f"hidden_layers, hidden_dim: expected >= 1, got {self.hidden_layers}, {self.hidden_dim}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"dropout: expected in [0, 1), got {self.dropout}")
+
+
+@dataclass(frozen=True)
+class DiffusionConfig:
+    """Chi et al.'s transformer Diffusion Policy (low-dimensional, observations as condition
+    tokens), with their PushT hyperparameters."""
+
+    type: Literal["diffusion"] = "diffusion"
+    history: int = 2
+    """T_X: observation steps, each one condition token."""
+    chunk: int = 16
+    """T_A,p: the predicted horizon (Meta-World: 10)."""
+    n_action_steps: int = 8
+    """T_A,e: the first steps of the predicted chunk that are executed."""
+    n_layers: int = 8
+    """Transformer decoder layers."""
+    n_heads: int = 4
+    d_model: int = 256
+    """Token width; the feed-forward width is 4x this."""
+    attn_dropout: float = 0.01
+    """Dropout inside the transformer layers (PushT 0.01, Meta-World 0.3)."""
+    emb_dropout: float = 0.0
+    """Dropout on the token embeddings (Chi et al.: 0)."""
+    causal_attn: bool = True
+    """Action token k attends to action tokens <= k, and to the time token and observation
+    tokens <= k (Chi et al.'s memory mask)."""
+    n_cond_layers: int = 0
+    """Transformer encoder layers over the condition tokens; 0 = Chi et al.'s MLP encoder."""
+    num_train_timesteps: int = 100
+    """DDPM diffusion steps in training."""
+    num_inference_steps: int = 100
+    """Denoising steps at inference (the paper's real robot: DDIM with 16)."""
+    sampler: Literal["ddpm", "ddim"] = "ddpm"
+    """The diffusers scheduler used at inference; training always uses the DDPM forward process."""
+    beta_schedule: Literal["linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"
+    clip_sample: bool = True
+    """Clip the denoised sample to [-1, 1], the range of the min-max normalisation."""
+    prediction_type: Literal["epsilon", "sample"] = "epsilon"
+    normalization: NormMode = "minmax"
+    lr: float = 1e-4
+    """AdamW peak learning rate."""
+    betas: tuple[float, float] = (0.9, 0.95)
+    weight_decay: float = 0.1
+    """AdamW weight decay on linear and attention weights only (no biases, LayerNorms,
+    positional embeddings)."""
+    lr_schedule: LRSchedule = "cosine"
+    """Cosine decay after a linear warm-up, stepped per batch."""
+    warmup_steps: int = 1000
+    """Linear warm-up, in optimiser steps; capped at 10% of the run by the training loop so
+    that short runs still reach the peak rate."""
+    ema: bool = True
+    """Evaluate an exponential moving average of the weights."""
+    ema_power: float = 0.75
+    """EMA decay after k updates: `1 - (1 + k)^-power`, clamped to `[0, ema_max_decay]`."""
+    ema_max_decay: float = 0.9999
+
+    def __post_init__(self) -> None:
+        _check_common(self)
+        if self.d_model % self.n_heads:
+            raise ValueError(f"d_model: expected a multiple of n_heads={self.n_heads}, got {self.d_model}")
+        if self.n_layers < 1:
+            raise ValueError(f"n_layers: expected >= 1, got {self.n_layers}")
+        if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
+            raise ValueError(
+                f"num_inference_steps: expected 1..num_train_timesteps={self.num_train_timesteps}, got {self.num_inference_steps}"
+            )
+
+
+PolicyConfig = Union[MLPConfig, DiffusionConfig]
+
+_CONFIGS: dict[str, type] = {"mlp": MLPConfig, "diffusion": DiffusionConfig}
+
+
+def config_to_dict(config: PolicyConfig) -> dict:
+    """A JSON-serialisable dict; `config_from_dict` inverts it."""
+    return asdict(config)
+
+
+def config_from_dict(d: dict) -> PolicyConfig:
+    """The config that `config_to_dict` wrote (the `type` key picks the class)."""
+    kind = d.get("type")
+    if kind not in _CONFIGS:
+        raise ValueError(f"config: unknown policy type {kind!r}; expected one of {', '.join(_CONFIGS)}")
+    fields = dict(d)
+    if "betas" in fields:
+        fields["betas"] = tuple(fields["betas"])
+    return _CONFIGS[kind](**fields)
