@@ -38,7 +38,7 @@ def make_space(kind, dim, frame, rotation, action, history=2, chunk=3, extras=Tr
         action=action,
         entity_names=("block", "tool"),
         target_names=("goal",),
-        extra_names=("grip",) if extras else (),
+        extra_names=("gripper",) if extras else (),
         action_extra_names=("gripper",) if extras else (),
         lam=LAM if kind == "T2" else None,
         history=history,
@@ -436,6 +436,8 @@ def test_to_dict_from_dict_round_trip(kind):
         ({"entity_names": ("block", "block")}, "entity_names"),
         ({"target_names": ("ee",)}, "target_names"),
         ({"extra_names": ("a.b",)}, "extra_names"),
+        ({"extra_names": ("block",)}, "extra_names"),
+        ({"action_extra_names": ("g", "g")}, "action_extra_names"),
     ],
 )
 def test_bad_config_raises_naming_the_argument(overrides, arg):

@@ -76,26 +76,10 @@ def _quat_of_yaw(yaw: np.ndarray) -> np.ndarray:
     return np.stack((np.cos(0.5 * yaw), zeros, zeros, np.sin(0.5 * yaw)), axis=-1)
 
 
-def _rot6d_of_quat(q: np.ndarray) -> np.ndarray:
-    """`(..., 6)` first two columns of the rotation matrix of `(..., 4)` unit quaternions,
-    ordered `r00, r10, r20, r01, r11, r21` (continuous, unlike quaternions or angles)."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.stack(
-        (
-            1.0 - 2.0 * (y * y + z * z),
-            2.0 * (x * y + w * z),
-            2.0 * (x * z - w * y),
-            2.0 * (x * y - w * z),
-            1.0 - 2.0 * (x * x + z * z),
-            2.0 * (y * z + w * x),
-        ),
-        axis=-1,
-    )
-
-
 def _check_array(name: str, a: Any, shape: tuple[int | None, ...], expected: str) -> np.ndarray:
-    """`a` as a float64 array of `shape` (None matches any size), all finite; ValueError otherwise."""
-    arr = np.asarray(a, dtype=np.float64)
+    """`a` as a C-contiguous float64 array of `shape` (None matches any size), all finite;
+    ValueError otherwise. The Rust functions read C-contiguous arrays without copying."""
+    arr = np.ascontiguousarray(a, dtype=np.float64)
     if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape)):
         raise ValueError(f"{name}: expected shape {expected}, got {arr.shape}")
     finite = np.isfinite(arr)
@@ -107,7 +91,8 @@ def _check_array(name: str, a: Any, shape: tuple[int | None, ...], expected: str
 
 def _check_unit_quats(name: str, q: np.ndarray) -> None:
     """ValueError naming the first `(..., 4)` quaternion whose norm is off 1 by more than `_QUAT_TOL`."""
-    bad = np.abs(np.linalg.norm(q, axis=-1) - 1.0) > _QUAT_TOL
+    n2 = np.einsum("...i,...i->...", q, q)
+    bad = (n2 < (1.0 - _QUAT_TOL) ** 2) | (n2 > (1.0 + _QUAT_TOL) ** 2)
     if bad.any():
         row = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(f"{name}: quaternion at index {row} has norm {np.linalg.norm(q[row]):.6g}, expected 1")
@@ -184,9 +169,12 @@ class ProblemSpace:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name}: expected an int >= 1, got {value!r}")
-        seen = {"ee"}
+        # Input and action columns are named separately, so an observed and a commanded
+        # "gripper" may share a name.
+        obs_seen, action_seen = {"ee"}, set()
         for group in _NAME_FIELDS:
             names = getattr(self, group)
+            seen = action_seen if group == "action_extra_names" else obs_seen
             if not isinstance(names, tuple):
                 raise ValueError(f"{group}: expected a tuple of str, got {type(names).__name__}")
             for n in names:
@@ -327,12 +315,26 @@ class ProblemSpace:
 
     # ---- observations ------------------------------------------------------------------
 
-    def _rot_features(self, poses: np.ndarray) -> np.ndarray:
-        """`(..., r)` orientation features of `(..., pose_dim)` poses."""
+    def _write_rot(self, out: np.ndarray, poses: np.ndarray) -> None:
+        """Write the orientation features of `poses (..., pose_dim)` into the view `out (..., r)`."""
         if self.dim == 2:
-            return np.stack((np.cos(poses[..., 2]), np.sin(poses[..., 2])), axis=-1)
-        q = _canonical_quat(poses[..., 3:])
-        return q if self.rotation == "quat" else _rot6d_of_quat(q)
+            np.cos(poses[..., 2], out=out[..., 0])
+            np.sin(poses[..., 2], out=out[..., 1])
+        elif self.rotation == "quat":
+            q = poses[..., 3:]
+            np.multiply(q, np.where(q[..., :1] < 0.0, -1.0, 1.0), out=out)
+        else:
+            # R is quadratic in q, so both hemispheres give the same features.
+            # Entries of R are sums of products 2·q_i·q_j: form them once from 2q and q.
+            w, x, y, z = np.moveaxis(2.0 * poses[..., 3:], -1, 0)
+            hx, hy, hz = 0.5 * x, 0.5 * y, 0.5 * z
+            xy, zz = x * hy, z * hz
+            out[..., 0] = 1.0 - y * hy - zz
+            out[..., 1] = xy + w * hz
+            out[..., 2] = x * hz - w * hy
+            out[..., 3] = xy - w * hz
+            out[..., 4] = 1.0 - x * hx - zz
+            out[..., 5] = y * hz + w * hx
 
     def transform_obs(self, obs: Observation) -> np.ndarray:
         """The network input `(B, D_in)` (float64) of a world-frame history.
@@ -346,36 +348,39 @@ class ProblemSpace:
         `[i * step_dim, (i + 1) * step_dim)`.
         """
         ee, ent, tgt, ext = self._check_obs(obs)
-        B, T, d = ee.shape[0], self.history, self.dim
+        B, T, d, pd = ee.shape[0], self.history, self.dim, self.pose_dim
         K, F = ent.shape[2], tgt.shape[2]
-        # One Rust call for every pose and one for every point: poses (B, T*(1+K), pose_dim).
-        poses = np.concatenate((ee[:, :, None, :], ent), axis=2).reshape(B, T * (1 + K), self.pose_dim)
-        points = tgt.reshape(B, T * F, d)
+        ee_pos, ent_pos, tgt_pos = ee[..., :d], ent[..., :d], tgt
         if self.kind != "P":
             frame = self._frame(ee[:, -1])
-            to_frame, points_to_frame = (
-                (_native.se2_to_frame, _native.se2_points_to_frame)
-                if d == 2
-                else (_native.se3_to_frame, _native.se3_points_to_frame)
-            )
-            poses = to_frame(frame, np.ascontiguousarray(poses))
-            points = points_to_frame(frame, np.ascontiguousarray(points))
+            group = "se2" if d == 2 else "se3"
+            # Each Rust call takes the frame (B, pose_dim) and its entities (B, M, ·).
+            to_frame, points_to_frame = getattr(_native, f"{group}_to_frame"), getattr(_native, f"{group}_points_to_frame")
+            ee = to_frame(frame, ee)
+            ent = to_frame(frame, ent.reshape(B, T * K, pd)).reshape(B, T, K, pd)
+            tgt_pos = points_to_frame(frame, tgt.reshape(B, T * F, d)).reshape(B, T, F, d)
+            ee_pos, ent_pos = ee[..., :d], ent[..., :d]
             if self.kind == "T2":
-                # EE positions, entity positions and target points together, orientations untouched.
-                pos = np.concatenate((poses[..., :d], points), axis=1)
-                pos = _native.project_to_ball(np.ascontiguousarray(pos), float(self.lam))
-                poses = np.concatenate((pos[:, : T * (1 + K)], poses[..., d:]), axis=-1)
-                points = pos[:, T * (1 + K) :]
-        poses = poses.reshape(B, T, 1 + K, self.pose_dim)
-        pose_feats = np.concatenate((poses[..., :d], self._rot_features(poses)), axis=-1)
-        parts = []
+                lam = float(self.lam)
+                ee_pos, ent_pos, tgt_pos = (
+                    _native.project_to_ball(np.ascontiguousarray(p), lam) for p in (ee_pos, ent_pos, tgt_pos)
+                )
+        r = len(self._rot_names())
+        out = np.empty((B, T, self.step_dim))
+        col = 0
         if not self.drops_ee:
-            ee_cols = d if self.frame == "translation" else pose_feats.shape[-1]
-            parts.append(pose_feats[:, :, 0, :ee_cols])
-        parts.append(pose_feats[:, :, 1:].reshape(B, T, -1))
-        parts.append(points.reshape(B, T, F * d))
-        parts.append(ext)
-        return np.concatenate(parts, axis=-1).reshape(B, T * self.step_dim)
+            out[..., col : col + d] = ee_pos
+            col += d
+            if self.frame != "translation":
+                self._write_rot(out[..., col : col + r], ee)
+                col += r
+        for k in range(K):
+            out[..., col : col + d] = ent_pos[:, :, k]
+            self._write_rot(out[..., col + d : col + d + r], ent[:, :, k])
+            col += d + r
+        out[..., col : col + F * d] = tgt_pos.reshape(B, T, F * d)
+        out[..., col + F * d :] = ext
+        return out.reshape(B, T * self.step_dim)
 
     # ---- actions -----------------------------------------------------------------------
 
