@@ -1,5 +1,164 @@
-use pyo3::prelude::*;
+//! Bindings of `pst-transforms`: shapes and errors converted, the maths left to the crate.
+//!
+//! Inputs are float64 numpy arrays, read in place where C-contiguous and otherwise copied
+//! once with the GIL released; anything else numpy reads as an array of bools, integers or
+//! floats (lists, float32 arrays) is converted first. Outputs are new arrays that own the
+//! buffer the crate wrote.
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+use numpy::ndarray::{ArrayD, ArrayViewD, IxDyn};
+use numpy::{
+    IntoPyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
+    PyUntypedArray, PyUntypedArrayMethods,
+};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pst_transforms::{project, se2, se3, validate, TransformError};
+
+use crate::gate::gate;
+
+type Input<'a, 'py> = &'a Bound<'py, PyAny>;
+type Output<'py> = Bound<'py, PyArrayDyn<f64>>;
+type FrameFn = fn(&[f64], &[f64], usize, &mut [f64]) -> Result<(), TransformError>;
+
+fn value_error(error: TransformError) -> PyErr {
+    PyValueError::new_err(error.to_string())
+}
+
+/// `value` as a float64 array: a float64 ndarray as it is, other real arrays converted.
+fn read<'py>(arg: &str, value: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    if let Ok(array) = value.cast::<PyArrayDyn<f64>>() {
+        return array
+            .try_readonly()
+            .map_err(|e| PyValueError::new_err(format!("{arg}: {e}")));
+    }
+    let array = value
+        .py()
+        .import("numpy")?
+        .call_method1("asarray", (value,))
+        .map_err(|e| PyTypeError::new_err(format!("{arg}: expected a float64 array, got {e}")))?;
+    let array = array.cast_into::<PyUntypedArray>()?;
+    let dtype = array.dtype();
+    if !matches!(dtype.kind(), b'b' | b'i' | b'u' | b'f') {
+        return Err(PyTypeError::new_err(format!(
+            "{arg}: expected a float64 array, got dtype {dtype}"
+        )));
+    }
+    let converted = array.call_method1("astype", ("float64",))?;
+    Ok(converted.cast_into::<PyArrayDyn<f64>>()?.readonly())
+}
+
+/// Runs `work` on the row-major buffer of `view`, copying it first only if it is not one.
+fn with_slice<R>(
+    view: &ArrayViewD<'_, f64>,
+    work: impl FnOnce(&[f64]) -> Result<R, String>,
+) -> Result<R, String> {
+    let contiguous = view.as_standard_layout();
+    let slice = contiguous
+        .as_slice()
+        .ok_or_else(|| "pst internal error: standard layout without a slice".to_string())?;
+    work(slice)
+}
+
+fn output<'py>(py: Python<'py>, shape: &[usize], values: Vec<f64>) -> PyResult<Output<'py>> {
+    let array = ArrayD::from_shape_vec(IxDyn(shape), values)
+        .map_err(|e| PyRuntimeError::new_err(format!("pst internal error: {e}")))?;
+    Ok(array.into_pyarray(py))
+}
+
+fn frame_map<'py>(
+    py: Python<'py>,
+    frame: Input<'_, 'py>,
+    frame_dim: usize,
+    entity_arg: &'static str,
+    entities: Input<'_, 'py>,
+    entity_dim: usize,
+    transform: FrameFn,
+) -> PyResult<Output<'py>> {
+    let (frame, entities) = (read("frame", frame)?, read(entity_arg, entities)?);
+    let k = validate::entity_shape(frame.shape(), frame_dim, entity_arg, entities.shape(), entity_dim)
+        .map_err(value_error)?;
+    let leading = &frame.shape()[..frame.ndim() - 1];
+    let shape = entities.shape();
+    let (frame, entities) = (frame.as_array(), entities.as_array());
+    let values = gate(py, || {
+        let mut out = vec![0.0; entities.len()];
+        with_slice(&frame, |f| {
+            with_slice(&entities, |e| transform(f, e, k, &mut out).map_err(|e| e.message(leading)))
+        })?;
+        Ok::<_, String>(out)
+    })?;
+    output(py, shape, values)
+}
+
+macro_rules! frame_functions {
+    ($($(#[$doc:meta])* $name:ident($entities:ident: $frame_dim:literal, $entity_dim:literal) = $transform:path;)*) => {
+        $(
+            $(#[$doc])*
+            #[pyfunction]
+            fn $name<'py>(py: Python<'py>, frame: Input<'_, 'py>, $entities: Input<'_, 'py>) -> PyResult<Output<'py>> {
+                frame_map(py, frame, $frame_dim, stringify!($entities), $entities, $entity_dim, $transform)
+            }
+        )*
+
+        fn register_frame_functions(m: &Bound<'_, PyModule>) -> PyResult<()> {
+            $(m.add_function(wrap_pyfunction!($name, m)?)?;)*
+            Ok(())
+        }
+    };
+}
+
+frame_functions! {
+    /// Poses `(..., K, 3)` (x, y, theta) measured in `frame` `(..., 3)`: position
+    /// R_fᵀ(p − t_f), angle θ_p − θ_f wrapped to (-π, π]. Returns a new `(..., K, 3)` array.
+    se2_to_frame(poses: 3, 3) = se2::to_frame;
+    /// Poses `(..., K, 3)` measured in `frame` `(..., 3)`, back in the world: the inverse of
+    /// `se2_to_frame`.
+    se2_from_frame(poses: 3, 3) = se2::from_frame;
+    /// Points `(..., K, 2)` measured in `frame` `(..., 3)`: R_fᵀ(p − t_f).
+    se2_points_to_frame(points: 3, 2) = se2::points_to_frame;
+    /// Points `(..., K, 2)` measured in `frame` `(..., 3)`, back in the world: t_f + R_f p.
+    se2_points_from_frame(points: 3, 2) = se2::points_from_frame;
+    /// Free vectors `(..., K, 2)` (offsets, velocities) rotated into `frame` `(..., 3)`: R_fᵀ v.
+    se2_vectors_to_frame(vectors: 3, 2) = se2::vectors_to_frame;
+    /// Free vectors `(..., K, 2)` in `frame` `(..., 3)`, rotated back to the world: R_f v.
+    se2_vectors_from_frame(vectors: 3, 2) = se2::vectors_from_frame;
+    /// Poses `(..., K, 7)` (x, y, z, qw, qx, qy, qz) measured in `frame` `(..., 7)`: position
+    /// R_fᵀ(p − t_f), orientation q_f* ⊗ q_p, normalised with qw >= 0.
+    se3_to_frame(poses: 7, 7) = se3::to_frame;
+    /// Poses `(..., K, 7)` measured in `frame` `(..., 7)`, back in the world: the inverse of
+    /// `se3_to_frame`.
+    se3_from_frame(poses: 7, 7) = se3::from_frame;
+    /// Points `(..., K, 3)` measured in `frame` `(..., 7)`: R_fᵀ(p − t_f).
+    se3_points_to_frame(points: 7, 3) = se3::points_to_frame;
+    /// Points `(..., K, 3)` measured in `frame` `(..., 7)`, back in the world: t_f + R_f p.
+    se3_points_from_frame(points: 7, 3) = se3::points_from_frame;
+    /// Free vectors `(..., K, 3)` (offsets, velocities) rotated into `frame` `(..., 7)`: R_fᵀ v.
+    se3_vectors_to_frame(vectors: 7, 3) = se3::vectors_to_frame;
+    /// Free vectors `(..., K, 3)` in `frame` `(..., 7)`, rotated back to the world: R_f v.
+    se3_vectors_from_frame(vectors: 7, 3) = se3::vectors_from_frame;
+}
+
+/// Points `(..., D)` projected onto the ball of radius `lam` > 0 around the origin (T2's
+/// proj): a point with norm < `lam` is unchanged, any other is scaled to norm `lam`.
+#[pyfunction]
+fn project_to_ball<'py>(py: Python<'py>, points: Input<'_, 'py>, lam: f64) -> PyResult<Output<'py>> {
+    let points = read("points", points)?;
+    let d = validate::point_shape("points", points.shape()).map_err(value_error)?;
+    let leading = &points.shape()[..points.ndim() - 1];
+    let shape = points.shape();
+    let view = points.as_array();
+    let values = gate(py, || {
+        let mut out = vec![0.0; view.len()];
+        with_slice(&view, |p| {
+            project::project_to_ball(p, d, lam, &mut out).map_err(|e| e.message(leading))
+        })?;
+        Ok::<_, String>(out)
+    })?;
+    output(py, shape, values)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    register_frame_functions(m)?;
+    m.add_function(wrap_pyfunction!(project_to_ball, m)?)?;
     Ok(())
 }

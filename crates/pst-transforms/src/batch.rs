@@ -1,0 +1,145 @@
+//! The batch drivers: one loop over frames (or points) for every transform, serial for small
+//! batches and chunked over rayon's pool for large ones.
+
+use rayon::prelude::*;
+
+use crate::error::{Fault, TransformError};
+
+/// Batches of at least this many rows run in parallel; smaller ones stay on the calling
+/// thread, where a per-control-step call of a few rows would only pay rayon's wake-up cost.
+pub const PARALLEL_MIN_ROWS: usize = 4096;
+/// Rows per parallel task: large enough to amortise scheduling, small enough to balance.
+const CHUNK_ROWS: usize = 4096;
+
+fn check_len(arg: &'static str, expected: usize, got: usize) -> Result<(), TransformError> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(TransformError::Length {
+            arg,
+            expected: expected.to_string(),
+            got,
+        })
+    }
+}
+
+fn at(arg: &'static str, row: usize, entity: Option<usize>) -> impl Fn(Fault) -> TransformError {
+    move |fault| TransformError::Value {
+        arg,
+        row,
+        entity,
+        fault,
+    }
+}
+
+/// For every row `n` of `frame` (rows of `F` values), prepares the frame once and applies it to
+/// the `k` entities (rows of `E` values) of row `n`, writing `out` (the entities' layout).
+/// On bad input it returns the error of the first bad row, the frame before its entities.
+pub(crate) fn per_frame<const F: usize, const E: usize, P, Prepare, Apply>(
+    frame: &[f64],
+    entity_arg: &'static str,
+    entities: &[f64],
+    k: usize,
+    out: &mut [f64],
+    prepare: Prepare,
+    apply: Apply,
+) -> Result<(), TransformError>
+where
+    Prepare: Fn(&[f64; F]) -> Result<P, Fault> + Sync,
+    Apply: Fn(&P, &[f64; E], &mut [f64; E]) -> Result<(), Fault> + Sync,
+{
+    if frame.len() % F != 0 {
+        return Err(TransformError::Length {
+            arg: "frame",
+            expected: format!("a multiple of {F}"),
+            got: frame.len(),
+        });
+    }
+    let rows = frame.len() / F;
+    let per_row = k * E;
+    check_len(entity_arg, rows * per_row, entities.len())?;
+    check_len("out", entities.len(), out.len())?;
+
+    let run = |first: usize, frame: &[f64], entities: &[f64], out: &mut [f64]| {
+        for (i, f) in frame.chunks_exact(F).enumerate() {
+            let row = first + i;
+            let prepared = prepare(as_array(f)).map_err(at("frame", row, None))?;
+            let span = i * per_row..(i + 1) * per_row;
+            let pairs = entities[span.clone()]
+                .chunks_exact(E)
+                .zip(out[span].chunks_exact_mut(E));
+            for (j, (e, o)) in pairs.enumerate() {
+                apply(&prepared, as_array(e), as_array_mut(o))
+                    .map_err(at(entity_arg, row, Some(j)))?;
+            }
+        }
+        Ok(())
+    };
+
+    if rows < PARALLEL_MIN_ROWS {
+        return run(0, frame, entities, out);
+    }
+    if per_row == 0 {
+        // No entities to chunk alongside: the frames are still checked.
+        return run(0, frame, &[], &mut []);
+    }
+    frame
+        .par_chunks(CHUNK_ROWS * F)
+        .zip(entities.par_chunks(CHUNK_ROWS * per_row))
+        .zip(out.par_chunks_mut(CHUNK_ROWS * per_row))
+        .enumerate()
+        .map(|(c, ((f, e), o))| run(c * CHUNK_ROWS, f, e, o))
+        .find_map_first(Result::err)
+        .map_or(Ok(()), Err)
+}
+
+/// Applies `apply` to every row of `d` values of `input`, writing `out` (same layout).
+pub(crate) fn per_row<Apply>(
+    arg: &'static str,
+    input: &[f64],
+    d: usize,
+    out: &mut [f64],
+    apply: Apply,
+) -> Result<(), TransformError>
+where
+    Apply: Fn(&[f64], &mut [f64]) -> Result<(), Fault> + Sync,
+{
+    check_len("out", input.len(), out.len())?;
+    if d == 0 {
+        return Ok(());
+    }
+    if input.len() % d != 0 {
+        return Err(TransformError::Length {
+            arg,
+            expected: format!("a multiple of {d}"),
+            got: input.len(),
+        });
+    }
+    let run = |first: usize, input: &[f64], out: &mut [f64]| {
+        for (i, (p, o)) in input.chunks_exact(d).zip(out.chunks_exact_mut(d)).enumerate() {
+            apply(p, o).map_err(at(arg, first + i, None))?;
+        }
+        Ok(())
+    };
+    let rows = input.len() / d;
+    if rows < PARALLEL_MIN_ROWS {
+        return run(0, input, out);
+    }
+    input
+        .par_chunks(CHUNK_ROWS * d)
+        .zip(out.par_chunks_mut(CHUNK_ROWS * d))
+        .enumerate()
+        .map(|(c, (p, o))| run(c * CHUNK_ROWS, p, o))
+        .find_map_first(Result::err)
+        .map_or(Ok(()), Err)
+}
+
+#[inline(always)]
+fn as_array<const N: usize>(row: &[f64]) -> &[f64; N] {
+    row.try_into().expect("rows come from chunks_exact(N)")
+}
+
+#[inline(always)]
+fn as_array_mut<const N: usize>(row: &mut [f64]) -> &mut [f64; N] {
+    row.try_into().expect("rows come from chunks_exact_mut(N)")
+}

@@ -1,0 +1,48 @@
+//! The λ-ball projection of T2 (the paper's proj): a point inside the ball of radius `lam`
+//! around the origin stays, any other is scaled onto its surface.
+
+use crate::batch::per_row;
+use crate::error::{Fault, TransformError};
+use crate::validate::{finite, radius};
+
+/// Projects one point (any dimension) onto the `lam`-ball, writing `out` (same length):
+/// unchanged if its norm is < `lam`, else scaled to norm `lam`. `lam` must be finite and > 0.
+///
+/// ```
+/// use pst_transforms::project::project_point;
+/// let mut out = [0.0; 2];
+/// project_point(&[3.0, 4.0], 1.0, &mut out).unwrap();
+/// assert!((out[0] - 0.6).abs() < 1e-15 && (out[1] - 0.8).abs() < 1e-15);
+/// ```
+#[inline(always)]
+pub fn project_point(point: &[f64], lam: f64, out: &mut [f64]) -> Result<(), Fault> {
+    finite(point)?;
+    let norm = norm(point);
+    let scale = if norm < lam { 1.0 } else { lam / norm };
+    for (o, &p) in out.iter_mut().zip(point) {
+        *o = p * scale;
+    }
+    Ok(())
+}
+
+/// The Euclidean norm, exact to rounding even where the squares of finite values overflow.
+#[inline(always)]
+fn norm(point: &[f64]) -> f64 {
+    let norm = point.iter().map(|p| p * p).sum::<f64>().sqrt();
+    if norm.is_finite() {
+        return norm;
+    }
+    let largest = point.iter().fold(0.0_f64, |m, p| m.max(p.abs()));
+    largest * point.iter().map(|p| (p / largest).powi(2)).sum::<f64>().sqrt()
+}
+
+/// Projects `points` (rows of `d` values) onto the `lam`-ball; see [`project_point`].
+pub fn project_to_ball(
+    points: &[f64],
+    d: usize,
+    lam: f64,
+    out: &mut [f64],
+) -> Result<(), TransformError> {
+    radius(lam)?;
+    per_row("points", points, d, out, |p, o| project_point(p, lam, o))
+}
