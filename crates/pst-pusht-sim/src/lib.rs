@@ -1,1 +1,22 @@
-//! pst-pusht-sim
+//! pst-pusht-sim: the paper's PushT (Chi et al.'s PushT, modified) on rapier2d, batched,
+//! with a seeded scripted expert. Lengths in px, y growing downwards, angles in rad.
+//!
+//! - [`geometry`]: the world, the T and the PD constants;
+//! - [`world`]: one world (quasi-static pushing, exact state setting);
+//! - [`batch`]: [`PushTBatch`], N worlds stepped together into caller buffers;
+//! - [`sampler`]: ID/OOD initial poses on the paper's tori;
+//! - [`expert`]: the scripted pusher.
+
+pub mod batch;
+pub mod error;
+pub mod expert;
+pub mod geometry;
+pub mod rng;
+pub mod sampler;
+pub mod world;
+
+pub use batch::{ActionMode, PushTBatch, OBS_DIM};
+pub use error::SimError;
+pub use expert::Expert;
+pub use sampler::{sample_poses, Split};
+pub use world::{PushTWorld, State};
