@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from pst.tasks.base import BatchEnv
 from pst.transforms.observation import Observation
@@ -56,13 +57,13 @@ def _initial_distance(info: dict[str, np.ndarray]) -> np.ndarray:
     return np.asarray(info.get("initial_distance", info["distance"]), dtype=np.float64).copy()
 
 
-def rollout(policy: Policy, env: BatchEnv, horizon: int) -> RolloutResult:
+def rollout(policy: Policy, env: BatchEnv, horizon: int, *, progress: bool = False) -> RolloutResult:
     """Run every env of `env` for `horizon` steps under `policy`.
 
     The policy sees the last `policy.history` observations; at the start the history is padded
     by repeating the first observation (as in training windows at an episode's start). Each
     query returns a chunk from which the first `policy.n_action_steps` actions are executed, fewer
-    when the horizon ends inside the chunk.
+    when the horizon ends inside the chunk. `progress` shows a tqdm bar over env steps.
     """
     if horizon < 1:
         raise ValueError(f"horizon: need at least 1 step, got {horizon}")
@@ -79,6 +80,7 @@ def rollout(policy: Policy, env: BatchEnv, horizon: int) -> RolloutResult:
 
     reward = distance = success = initial = None
     step = 0
+    bar = tqdm(total=horizon, desc=f"rollout x{n}", unit="step", leave=False, disable=not progress, dynamic_ncols=True)
     while step < horizon:
         t0 = time.perf_counter()
         chunk = np.asarray(policy.act(Observation.stack(list(past), axis=1)))
@@ -95,7 +97,9 @@ def rollout(policy: Policy, env: BatchEnv, horizon: int) -> RolloutResult:
                 initial = _initial_distance(info)
             past.append(obs)
             step += 1
+            bar.update()
         distance, success = info["distance"], info["is_success"]
+    bar.close()
 
     final_distance = np.asarray(distance, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -1,0 +1,365 @@
+"""The main job behind `train.py`: collect (or reuse) demonstrations, train one policy class in
+each problem space and seed, evaluate every trained policy on the same fixed ID/OOD starts,
+and write the report.
+
+A run directory holds everything a run produces and is enough to resume it::
+
+    run.json            the resolved configuration (a resumed run must match it)
+    eval_sets.npz       the fixed evaluation starts
+    train/<tag>/seed<k>/ checkpoints of one training (tag: P, T1, T2 or T2-lam<λ>)
+    eval/<tag>-seed<k>.json  per-episode records of one evaluation
+    results.json, report.md, binned.png, heatmaps.png[, lambda_ablation.png]
+
+Re-running the same command with the same `--out` skips finished trainings and evaluations and
+resumes an interrupted training from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from pst.eval._io import write_json_atomic
+from pst.eval.report import episode_records, summary, write_report
+from pst.eval.rollout import rollout
+from pst.eval.sets import EvalSets, load_or_make_eval_sets
+from pst.tasks.base import Task
+from pst.train.config import TrainConfig, paper_config
+
+Profile = Literal["default", "paper"]
+PolicyKind = Literal["mlp", "diffusion"]
+Device = Literal["auto", "cpu", "cuda"]
+SpaceKind = Literal["P", "T1", "T2"]
+SPACES: tuple[SpaceKind, ...] = ("P", "T1", "T2")
+POLICIES: tuple[PolicyKind, ...] = ("mlp", "diffusion")
+PROFILES: tuple[Profile, ...] = ("default", "paper")
+
+PAPER_SEEDS = {"mlp": 8, "diffusion": 5}
+"""Training seeds per problem space in the paper's experiments (appendix, task table)."""
+
+
+@dataclass(frozen=True)
+class QuickProfile:
+    """The `default` profile: small enough for a 2-core CPU, large enough to show the effect.
+
+    Every value not named here is the paper's (`pst.train.config.paper_config`).
+    """
+
+    epochs: int
+    batch_size: int
+    seeds: int
+    demos: int | None = None
+    """Demonstrations; None: the task's paper count."""
+    num_inference_steps: int | None = None
+    """Denoising steps of the Diffusion Policy at evaluation; None: the paper's."""
+    sampler: Literal["ddpm", "ddim"] | None = None
+
+
+QUICK: dict[PolicyKind, QuickProfile] = {
+    "mlp": QuickProfile(epochs=40, batch_size=256, seeds=3),
+    "diffusion": QuickProfile(epochs=20, batch_size=256, seeds=1, num_inference_steps=8, sampler="ddim"),
+}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything one run of the main job depends on; stored as run.json in the run directory.
+
+    Attributes:
+        env: the task (`pst.tasks.TASK_NAMES`).
+        policy: the policy class trained in every space.
+        profile: where the defaults of the other fields came from.
+        spaces: problem spaces to train and compare.
+        lams: T2's λ values (task units); several make a λ ablation.
+        seeds: training seeds, the same for every space.
+        train: the training configuration shared by every space and seed.
+        demos: expert demonstrations collected (seeded by `demo_seed`).
+        eval_id, eval_ood: sizes of the fixed evaluation sets (seeded by `eval_seed`).
+        n_ood_bins: equal-width OOD distance bins of the binned figure.
+        device: torch device for training and evaluation (`auto`: CUDA when available).
+        data_dir: where demonstration datasets are cached, shared across runs.
+    """
+
+    env: str
+    policy: PolicyKind
+    profile: Profile
+    spaces: tuple[SpaceKind, ...]
+    lams: tuple[float, ...]
+    seeds: tuple[int, ...]
+    train: TrainConfig
+    demos: int
+    eval_id: int
+    eval_ood: int
+    demo_seed: int = 0
+    eval_seed: int = 1000
+    n_ood_bins: int = 5
+    device: Device = "auto"
+    data_dir: str = "data"
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["train"] = self.train.to_dict()
+        return d
+
+    def jobs(self) -> list[tuple[SpaceKind, float | None, int]]:
+        """`(space, lam, seed)` of every training, λ None outside T2."""
+        variants = [(s, lam) for s in self.spaces for lam in (self.lams if s == "T2" else (None,))]
+        return [(s, lam, seed) for s, lam in variants for seed in self.seeds]
+
+    def tag(self, space: SpaceKind, lam: float | None) -> str:
+        """Directory name of a space: `T2-lam150` when the run ablates λ, else the space."""
+        return f"{space}-lam{lam:g}" if lam is not None and len(self.lams) > 1 else space
+
+
+def make_run_config(
+    env: str = "rust-pusht",
+    policy: PolicyKind = "mlp",
+    profile: Profile = "default",
+    *,
+    spaces: tuple[str, ...] = SPACES,
+    lams: tuple[float, ...] | None = None,
+    seeds: tuple[int, ...] | None = None,
+    epochs: int | None = None,
+    demos: int | None = None,
+    eval_id: int | None = None,
+    eval_ood: int | None = None,
+    device: Device = "auto",
+    data_dir: str = "data",
+    task: Task | None = None,
+    base: TrainConfig | None = None,
+) -> RunConfig:
+    """Resolve a run from a profile and explicit overrides (None: the profile's value).
+
+    `base` is the training configuration the profile starts from: by default the paper's for
+    `policy` on `env` (`pst.train.paper_config`); `task` defaults to `pst.tasks.get_task(env)`.
+    """
+    from pst.tasks import get_task
+
+    if policy not in POLICIES:
+        raise ValueError(f"policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
+    if profile not in PROFILES:
+        raise ValueError(f"profile: expected one of {', '.join(PROFILES)}, got {profile!r}")
+    if device not in ("auto", "cpu", "cuda"):
+        raise ValueError(f"device: expected auto, cpu or cuda, got {device!r}")
+    bad = [s for s in spaces if s not in SPACES]
+    if bad or not spaces or len(set(spaces)) != len(spaces):
+        raise ValueError(f"spaces: expected distinct names from {', '.join(SPACES)}, got {', '.join(spaces) or 'none'}")
+    task = task if task is not None else get_task(env)
+    if task.name != env:
+        raise ValueError(f"task: named {task.name!r}, but env is {env!r}")
+    lams = tuple(float(x) for x in lams) if lams else (float(task.default_lam),)
+    if any(not np.isfinite(x) or x <= 0 for x in lams) or len(set(lams)) != len(lams):
+        raise ValueError(f"lam: expected distinct positive values, got {lams}")
+    if len(lams) > 1 and "T2" not in spaces:
+        raise ValueError("lam: several λ values only make sense with T2 in --spaces")
+
+    train = base if base is not None else paper_config(policy, env)
+    if train.policy.type != policy:
+        raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
+    if profile == "paper":
+        n_seeds, n_demos = PAPER_SEEDS[policy], task.n_demos
+    else:
+        quick = QUICK[policy]
+        train = dataclasses.replace(train, epochs=quick.epochs, batch_size=quick.batch_size)
+        if quick.num_inference_steps is not None:
+            train = dataclasses.replace(
+                train,
+                policy=dataclasses.replace(train.policy, num_inference_steps=quick.num_inference_steps, sampler=quick.sampler),
+            )
+        n_seeds, n_demos = quick.seeds, quick.demos or task.n_demos
+    if epochs is not None:
+        train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
+    seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(n_seeds))
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"seeds: expected distinct non-negative seeds, got {seeds}")
+    cfg = RunConfig(
+        env=env,
+        policy=policy,
+        profile=profile,
+        spaces=tuple(spaces),  # type: ignore[arg-type]
+        lams=lams,
+        seeds=seeds,
+        train=train,
+        demos=demos if demos is not None else n_demos,
+        eval_id=eval_id if eval_id is not None else task.n_eval_id,
+        eval_ood=eval_ood if eval_ood is not None else task.n_eval_ood,
+        device=device,
+        data_dir=data_dir,
+    )
+    for name in ("demos", "eval_id", "eval_ood"):
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"{name}: expected >= 1, got {getattr(cfg, name)}")
+    return cfg
+
+
+def versions() -> dict[str, str]:
+    """Versions of pst, torch, numpy and Python, as recorded in results.json."""
+    from pst.train.checkpoint import versions as train_versions
+
+    return {**train_versions(), "platform": platform.platform()}
+
+
+def dataset_path(cfg: RunConfig) -> Path:
+    """Where the run's demonstrations are cached: `<data_dir>/<env>-<demos>-<demo_seed>.mcap`."""
+    return Path(cfg.data_dir) / f"{cfg.env}-{cfg.demos}-{cfg.demo_seed}.mcap"
+
+
+def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
+    """The run's expert demonstrations: read from the cache if there, else collected and cached.
+
+    A cached file must come from the same task, count and seed; anything else raises ValueError.
+    """
+    from pst.data.dataset import read_dataset, write_dataset
+
+    path = dataset_path(cfg)
+    if path.exists():
+        data = read_dataset(path)
+        meta = data.metadata
+        found = (meta.task, len(data.episodes), meta.seed)
+        if found != (cfg.env, cfg.demos, cfg.demo_seed):
+            raise ValueError(
+                f"path: {path} holds (task, demos, seed) = {found}, not {(cfg.env, cfg.demos, cfg.demo_seed)}"
+            )
+        log(f"collect: reusing {len(data.episodes)} demonstrations from {path}")
+        return data.episodes
+    log(f"collect: {cfg.demos} expert demonstrations (seed {cfg.demo_seed}) -> {path}")
+    episodes = task.collect_demos(cfg.demos, cfg.demo_seed)
+    write_dataset(
+        path,
+        episodes,
+        layout=task.layout,
+        task=task.name,
+        params=task.params(),
+        seed=cfg.demo_seed,
+        source="scripted expert",
+    )
+    return episodes
+
+
+def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
+    """Store run.json in a new run directory; refuse to resume one made with another config."""
+    path = run_dir / "run.json"
+    mine = json.loads(json.dumps(cfg.to_dict()))  # tuples as lists, as read back
+    if not path.exists():
+        write_json_atomic(path, mine)
+        return
+    stored = json.loads(path.read_text())
+    if stored != mine:
+        diff = sorted(k for k in set(stored) | set(mine) if stored.get(k) != mine.get(k))
+        raise ValueError(
+            f"out: {run_dir} holds a run with another configuration (differs in {', '.join(diff)}); use another --out"
+        )
+
+
+def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int):
+    """Roll out the agent of `checkpoint` on the whole evaluation set at once; `seed` drives
+    any sampling noise of the policy. Returns a `RolloutResult`."""
+    from pst.train import Agent
+
+    agent = Agent.from_checkpoint(checkpoint, device=device, seed=seed)
+    env = task.make_batch_env(sets.inits)
+    try:
+        return rollout(agent, env, task.horizon, progress=True)
+    finally:
+        env.close()
+
+
+def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: str = "", log=print) -> dict[str, Any]:
+    """Run (or resume) the main job into the run directory `out`; returns the results.json payload.
+
+    Phases: collect (or reuse) the demonstrations and the evaluation sets; train every
+    (space, λ, seed); evaluate each trained policy on the whole set; write the report.
+    """
+    from tqdm.auto import tqdm
+
+    from pst.tasks import get_task
+    from pst.train import train
+
+    task = task if task is not None else get_task(cfg.env)
+    if task.name != cfg.env:
+        raise ValueError(f"task: named {task.name!r}, but the run's env is {cfg.env!r}")
+    run_dir = Path(out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _check_resumable(run_dir, cfg)
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    episodes = collect_or_load(cfg, task, log)
+    sets = load_or_make_eval_sets(run_dir / "eval_sets.npz", task, cfg.eval_id, cfg.eval_ood, cfg.eval_seed)
+    ood_distance = np.asarray(task.ood_distance(sets.inits), dtype=np.float64)
+    timings["collect"] = time.perf_counter() - t0
+
+    jobs = [(space, lam, seed, cfg.tag(space, lam)) for space, lam, seed in cfg.jobs()]
+
+    def eval_path(tag: str, seed: int) -> Path:
+        return run_dir / "eval" / f"{tag}-seed{seed}.json"
+
+    def train_dir(tag: str, seed: int) -> Path:
+        return run_dir / "train" / tag / f"seed{seed}"
+
+    t0 = time.perf_counter()
+    checkpoints: dict[tuple[str, int], Path] = {}
+    todo = [j for j in jobs if not eval_path(j[3], j[2]).exists()]
+    for space_kind, lam, seed, tag in tqdm(todo, desc="train", unit="policy", dynamic_ncols=True):
+        log(f"train: {cfg.policy} in {tag}, seed {seed}")
+        space = task.problem_space(space_kind, lam, cfg.train.policy.history, cfg.train.policy.chunk)
+        # An interrupted training resumes from its last checkpoint; a finished one returns at once.
+        result = train(cfg.train, episodes, space, train_dir(tag, seed), seed=seed, device=cfg.device)
+        checkpoints[(tag, seed)] = result.checkpoint
+    timings["train"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    for space_kind, lam, seed, tag in tqdm(todo, desc="evaluate", unit="policy", dynamic_ncols=True):
+        result = evaluate_checkpoint(checkpoints[(tag, seed)], task, sets, cfg.device, seed=cfg.eval_seed + seed)
+        records = episode_records(result, sets, ood_distance, space=space_kind, lam=lam, policy=cfg.policy, seed=seed)
+        write_json_atomic(
+            eval_path(tag, seed),
+            {"space": space_kind, "lam": lam, "seed": seed, "rollout_s": result.seconds, "episodes": records},
+        )
+    timings["evaluate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    records = [r for _, _, seed, tag in jobs for r in json.loads(eval_path(tag, seed).read_text())["episodes"]]
+    results: dict[str, Any] = {
+        "command": command,
+        "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
+        "seeds": list(cfg.seeds),
+        "versions": versions(),
+        "eval_sets": {"file": "eval_sets.npz", "seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
+        "dataset": str(dataset_path(cfg)),
+        "summary": summary(records),
+        "timings": timings,
+        "timings_note": "wall seconds per phase of the invocation that wrote this file; a resumed run counts only what it did",
+        "episodes": records,
+    }
+    results["figures"] = write_report(run_dir, results, records, task, sets, cfg.n_ood_bins)
+    timings["report"] = time.perf_counter() - t0
+    write_json_atomic(run_dir / "results.json", results)
+    return results
+
+
+def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
+    """A one-screen summary: ID and OOD mean final reward (± std across seeds) per space."""
+    rows = results["summary"]
+    width = max(len(r["label"]) for r in rows) + 2
+    lines = [
+        f"{results['config']['policy']} on {results['config']['env']}: final reward, mean ± std over seeds",
+        f"{'space':<{width}}{'seeds':>6}  {'ID':>18}  {'OOD':>18}  {'OOD success':>12}",
+    ]
+    for r in rows:
+        cells = []
+        for split in ("id", "ood"):
+            s = r[split]["final_reward"]
+            cells.append("n/a" if s["mean"] is None else f"{s['mean']:.2f}" + ("" if s["std"] is None else f" ± {s['std']:.2f}"))
+        succ = r["ood"]["success"]["mean"]
+        lines.append(f"{r['label']:<{width}}{len(r['seeds']):>6}  {cells[0]:>18}  {cells[1]:>18}  {succ:>12.2f}")
+    lines.append(f"report: {Path(run_dir) / 'report.md'}")
+    return "\n".join(lines)

@@ -1,0 +1,252 @@
+"""The main job's orchestration on a toy task: profile resolution, the phases end to end,
+results.json's keys, resuming a run, and refusing to mix runs."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from pst import pipeline
+from pst.data.dataset import Layout
+from pst.data.episode import Episode
+from pst.eval.report import EPISODE_KEYS
+from pst.pipeline import make_run_config, run, summary_screen
+from pst.policies import MLPConfig
+from pst.tasks.base import Task
+from pst.train import TrainConfig, paper_config
+from pst.transforms import ProblemSpace
+from pst.transforms.observation import Observation
+
+STEP = 10.0
+"""Largest move of the toy agent per step."""
+
+
+class ReachTask(Task):
+    """Bring the agent (starting at the origin) onto a marker; marker radius ID [10, 30],
+    OOD (30, 60]. The agent moves toward its commanded position by at most STEP per step."""
+
+    name = "toy-reach"
+    horizon = 12
+    default_lam = 15.0
+    n_demos = 8
+    n_eval_id = 6
+    n_eval_ood = 10
+    layout = Layout(pose="SE2", entities=("marker",), targets=("origin",), extras=(), actions=("x", "y"),
+                    init=("x", "y", "theta"), dt=0.1)  # fmt: skip
+
+    def problem_space(self, kind, lam, history, chunk):
+        return ProblemSpace(kind=kind, dim=2, frame="translation", action="absolute", entity_names=("marker",), target_names=("origin",),
+                            lam=lam if kind == "T2" else None, history=history, chunk=chunk)  # fmt: skip
+
+    def sample_initial_states(self, split, n, seed):
+        rng = np.random.default_rng(seed)
+        r = rng.uniform(10, 30, n) if split == "id" else rng.uniform(30, 60, n)
+        a = rng.uniform(-np.pi, np.pi, n)
+        return np.stack([r * np.cos(a), r * np.sin(a), np.zeros(n)], axis=1)
+
+    def ood_distance(self, inits):
+        return np.clip((np.hypot(inits[:, 0], inits[:, 1]) - 30) / 30, 0, None)
+
+    def object_position(self, inits):
+        return inits[:, :2]
+
+    def draw_id_region(self, ax):
+        import matplotlib.patches
+
+        for r in (10, 30):
+            ax.add_patch(matplotlib.patches.Circle((0, 0), r, fill=False, color="red"))
+
+    def collect_demos(self, n, seed):
+        inits = self.sample_initial_states("id", n, seed)
+        env = ReachEnv(inits)
+        obs, steps = env.reset(), []
+        for _ in range(self.horizon):
+            action = obs.entities[:, 0, :2].copy()  # the expert commands the marker position
+            steps.append((obs, action))
+            obs, reward, info = env.step(action)
+        return [
+            Episode(
+                obs=Observation.stack([o[i] for o, _ in steps]),
+                actions=np.stack([a[i] for _, a in steps]),
+                rewards=np.zeros(self.horizon),
+                init=inits[i],
+                success=bool(info["is_success"][i]),
+            )
+            for i in range(n)
+        ]
+
+    def make_batch_env(self, inits):
+        return ReachEnv(inits)
+
+
+class ReachEnv:
+    def __init__(self, inits):
+        self.inits = np.asarray(inits, dtype=np.float64)
+        self.num_envs = len(self.inits)
+
+    def _obs(self):
+        n = self.num_envs
+        ee = np.concatenate([self.ee, np.zeros((n, 1))], axis=1)
+        return Observation(ee, self.inits[:, None, :].copy(), np.zeros((n, 1, 2)), np.zeros((n, 0)))
+
+    def _distance(self):
+        return np.hypot(*(self.inits[:, :2] - self.ee).T)
+
+    def reset(self):
+        self.ee = np.zeros((self.num_envs, 2))
+        self.start = self._distance()
+        return self._obs()
+
+    def step(self, actions):
+        move = actions - self.ee
+        norm = np.maximum(np.linalg.norm(move, axis=1, keepdims=True), 1e-12)
+        self.ee = self.ee + move * np.minimum(1.0, STEP / norm)
+        d = self._distance()
+        return self._obs(), -d, {"distance": d, "is_success": d <= 2.0, "initial_distance": self.start}
+
+    def close(self):
+        pass
+
+
+class PushTStandIn(ReachTask):
+    """Carries PushT's name, so that profiles resolve to the paper's PushT hyperparameters
+    without the simulator."""
+
+    name = "rust-pusht"
+
+
+def tiny_base() -> TrainConfig:
+    return TrainConfig(policy=MLPConfig(hidden_layers=2, hidden_dim=32), epochs=1, batch_size=16)
+
+
+def tiny_config(tmp_path, **kw):
+    args = dict(spaces=("P", "T2"), seeds=(0, 1), epochs=2, data_dir=str(tmp_path / "data"), device="cpu",
+                task=ReachTask(), base=tiny_base())  # fmt: skip
+    args.update(kw)
+    return make_run_config("toy-reach", "mlp", "default", **args)
+
+
+# --- configuration ------------------------------------------------------------------------
+
+
+def test_profiles_resolve_to_the_paper_or_the_quick_values():
+    task = PushTStandIn()
+    paper = make_run_config("rust-pusht", "mlp", "paper", task=task)
+    assert paper.train == paper_config("mlp", "rust-pusht")
+    assert paper.train.epochs == 1200 and paper.train.batch_size == 1024
+    assert paper.seeds == tuple(range(8)) and paper.demos == task.n_demos
+    assert (paper.eval_id, paper.eval_ood) == (task.n_eval_id, task.n_eval_ood)
+    assert paper.lams == (task.default_lam,) and paper.spaces == ("P", "T1", "T2")
+    dp = make_run_config("rust-pusht", "diffusion", "paper", task=task)
+    assert dp.seeds == tuple(range(5)) and dp.train.epochs == 5010
+    quick = make_run_config("rust-pusht", "mlp", "default", task=task)
+    q = pipeline.QUICK["mlp"]
+    assert (quick.train.epochs, quick.train.batch_size, len(quick.seeds)) == (q.epochs, q.batch_size, q.seeds)
+    # The quick profile changes only training length and batch: the network is the paper's.
+    assert quick.train.policy == paper.train.policy
+    dq = make_run_config("rust-pusht", "diffusion", "default", task=task)
+    assert dq.train.policy.num_inference_steps == pipeline.QUICK["diffusion"].num_inference_steps
+
+
+def test_explicit_options_override_the_profile():
+    cfg = make_run_config("rust-pusht", "mlp", "paper", task=PushTStandIn(), epochs=3, seeds=(4, 7), lams=(5, 20),
+                          demos=2, eval_id=1, eval_ood=2)  # fmt: skip
+    assert cfg.train.epochs == 3 and cfg.train.checkpoint_every == 3
+    assert cfg.seeds == (4, 7) and cfg.lams == (5.0, 20.0)
+    assert (cfg.demos, cfg.eval_id, cfg.eval_ood) == (2, 1, 2)
+    # P and T1 once per seed, T2 once per λ and seed.
+    assert len(cfg.jobs()) == (2 + 2) * 2
+    assert cfg.tag("T2", 5.0) == "T2-lam5" and cfg.tag("P", None) == "P"
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(spaces=("P", "T3")), "spaces"),
+        (dict(spaces=("P", "P")), "spaces"),
+        (dict(lams=(0.0,)), "lam"),
+        (dict(lams=(1.0, 2.0), spaces=("P", "T1")), "lam"),
+        (dict(seeds=(1, 1)), "seeds"),
+        (dict(eval_ood=0), "eval_ood"),
+        (dict(device="tpu"), "device"),
+    ],
+)
+def test_bad_options_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        make_run_config("rust-pusht", "mlp", "default", task=PushTStandIn(), **kw)
+
+
+# --- the job end to end ---------------------------------------------------------------------
+
+
+def test_run_writes_results_report_and_figures(tmp_path):
+    cfg = tiny_config(tmp_path)
+    out = tmp_path / "run"
+    results = run(cfg, out, task=ReachTask(), command="python train.py --env toy", log=lambda *_: None)
+    on_disk = json.loads((out / "results.json").read_text())
+    assert on_disk == json.loads(json.dumps(results))
+    for key in ("command", "config", "seeds", "versions", "eval_sets", "summary", "timings", "episodes", "figures"):
+        assert key in on_disk
+    assert set(on_disk["versions"]) >= {"pst", "torch", "numpy", "python"}
+    assert set(on_disk["timings"]) == {"collect", "train", "evaluate", "report"}
+    assert on_disk["eval_sets"]["seed"] == cfg.eval_seed
+    episodes = on_disk["episodes"]
+    n_starts = cfg.eval_id + cfg.eval_ood
+    assert len(episodes) == 2 * 2 * n_starts  # spaces x seeds x starts
+    assert all(tuple(e) == EPISODE_KEYS for e in episodes)
+    assert {(e["space"], e["seed"]) for e in episodes} == {("P", 0), ("P", 1), ("T2", 0), ("T2", 1)}
+    assert sum(e["split"] == "ood" for e in episodes) == 4 * cfg.eval_ood
+    # Every space and seed was scored on the very same starts.
+    starts = {(e["space"], e["seed"]): [tuple(x["init"]) for x in episodes if (x["space"], x["seed"]) == (e["space"], e["seed"])] for e in episodes}  # noqa: E501
+    assert len({tuple(v) for v in starts.values()}) == 1
+    for name in ("report.md", "binned.png", "heatmaps.png", "eval_sets.npz", "run.json"):
+        assert (out / name).is_file()
+    assert (tmp_path / "data" / f"toy-reach-{cfg.demos}-0.mcap").is_file()
+    screen = summary_screen(results, out)
+    assert "P " in screen and "T2" in screen and "report.md" in screen
+
+
+def test_rerun_resumes_and_skips_finished_work(tmp_path, monkeypatch):
+    cfg = tiny_config(tmp_path, spaces=("T1",), seeds=(0,))
+    out = tmp_path / "run"
+    first = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+
+    # Everything finished: a re-run neither trains nor evaluates, and reports the same episodes.
+    def fail(*a, **k):
+        raise AssertionError("called on a finished run")
+
+    monkeypatch.setattr("pst.train.train", fail)
+    monkeypatch.setattr(pipeline, "evaluate_checkpoint", fail)
+    again = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    assert again["episodes"] == first["episodes"]
+    monkeypatch.undo()
+
+    # An evaluation lost (interrupted before it was written) is redone from the finished
+    # checkpoint, and on the CPU gives the same records.
+    (out / "eval" / "T1-seed0.json").unlink()
+    redone = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    assert redone["episodes"] == first["episodes"]
+
+
+def test_a_run_directory_is_never_mixed_with_another_configuration(tmp_path):
+    cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0,))
+    out = tmp_path / "run"
+    run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    other = dataclasses.replace(cfg, seeds=(0, 1))
+    with pytest.raises(ValueError, match="differs in seeds"):
+        run(other, out, task=ReachTask(), log=lambda *_: None)
+
+
+def test_cached_dataset_must_match(tmp_path):
+    cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0,))
+    path = pipeline.dataset_path(cfg)
+    run(cfg, tmp_path / "a", task=ReachTask(), log=lambda *_: None)
+    # Replace the cache with a dataset of another seed under the same name.
+    other = dataclasses.replace(cfg, demo_seed=5)
+    pipeline.collect_or_load(other, ReachTask(), log=lambda *_: None)
+    pipeline.dataset_path(other).replace(path)
+    with pytest.raises(ValueError, match="seed"):
+        pipeline.collect_or_load(cfg, ReachTask(), log=lambda *_: None)

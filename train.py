@@ -1,0 +1,98 @@
+#!/usr/bin/env python
+"""The main job: collect (or reuse) expert demonstrations, train one policy class in the
+problem spaces P, T1 and T2, evaluate each on the same fixed ID and OOD starts, and write a
+report (results.json, report.md, figures) into one run directory.
+
+    python train.py --env rust-pusht                 # quick profile, about 15 min on 2 CPU cores
+    python train.py --env rust-pusht --profile paper # the paper's hyperparameters and seeds
+    python train.py --spaces T2 --lam 50,100,150,300 # a λ ablation of T2
+
+Re-running a command with the same --out resumes it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+
+def _csv(kind):
+    def parse(text: str):
+        try:
+            return tuple(kind(x) for x in text.split(",") if x.strip())
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(f"expected comma-separated {kind.__name__} values, got {text!r}") from e
+
+    return parse
+
+
+def _seeds(text: str) -> tuple[int, ...]:
+    values = _csv(int)(text)
+    if "," not in text and len(values) == 1:
+        if values[0] < 1:
+            raise argparse.ArgumentTypeError(f"expected a seed count >= 1 or a list, got {text!r}")
+        return tuple(range(values[0]))
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from pst.pipeline import POLICIES, PROFILES, SPACES
+    from pst.tasks import TASK_NAMES
+
+    p = argparse.ArgumentParser(
+        prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--env", default="rust-pusht", choices=TASK_NAMES, help="the task (default: %(default)s)")
+    p.add_argument("--policy", default="mlp", choices=POLICIES,
+                   help="MLP BC or transformer Diffusion Policy (default: %(default)s)")  # fmt: skip
+    p.add_argument("--spaces", type=_csv(str), default=SPACES, metavar="P,T1,T2",
+                   help="problem spaces to train and compare (default: P,T1,T2)")  # fmt: skip
+    p.add_argument("--lam", type=_csv(float), default=None, metavar="λ[,λ...]",
+                   help="T2's projection radius in the task's unit (default: the task's, PushT 150 px); "
+                        "several values, e.g. 50,100,150,300, make a λ ablation")  # fmt: skip
+    p.add_argument("--seeds", type=_seeds, default=None, metavar="N|S,S,...",
+                   help="training seeds per space: a count N (seeds 0..N-1) or a list "
+                        "(default: the profile's: quick MLP 3, paper MLP 8 / DP 5)")  # fmt: skip
+    p.add_argument("--epochs", type=int, default=None, help="training epochs (default: the profile's)")
+    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
+                   help="torch device; auto uses CUDA when available (default: %(default)s)")  # fmt: skip
+    p.add_argument("--out", type=Path, default=None,
+                   help="run directory (default: runs/<env>-<policy>-<time>); the same --out resumes a run")  # fmt: skip
+    p.add_argument("--profile", default="default", choices=PROFILES,
+                   help="default: a quick profile for a 2-core CPU; paper: the paper's hyperparameters, "
+                        "epochs and seed counts (default: %(default)s)")  # fmt: skip
+    small = p.add_argument_group("run sizes (for small test runs; defaults: the task's paper values)")
+    small.add_argument("--demos", type=int, default=None, help="expert demonstrations to collect")
+    small.add_argument("--eval-id", type=int, default=None, help="ID evaluation starts (PushT: 100)")
+    small.add_argument("--eval-ood", type=int, default=None, help="OOD evaluation starts (PushT: 400)")
+    small.add_argument("--data-dir", default="data", help="cache of demonstration datasets (default: %(default)s)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from pst import pipeline
+
+    try:
+        cfg = pipeline.make_run_config(
+            args.env, args.policy, args.profile, spaces=args.spaces, lams=args.lam, seeds=args.seeds,
+            epochs=args.epochs, demos=args.demos, eval_id=args.eval_id, eval_ood=args.eval_ood,
+            device=args.device, data_dir=args.data_dir,
+        )  # fmt: skip
+    except ValueError as e:
+        parser.error(str(e))
+    out = args.out or Path("runs") / f"{args.env}-{args.policy}-{time.strftime('%Y%m%d-%H%M%S')}"
+    command = shlex.join(["python", "train.py", *argv])
+    print(f"run directory: {out}")
+    results = pipeline.run(cfg, out, command=command)
+    print(pipeline.summary_screen(results, out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
