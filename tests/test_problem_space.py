@@ -419,6 +419,7 @@ def test_to_dict_from_dict_round_trip(kind):
     [
         ({"kind": "T3"}, "kind"),
         ({"dim": 4}, "dim"),
+        ({"dim": 2.0}, "dim"),
         ({"frame": "yaw", "dim": 2}, "frame"),
         ({"action": "position"}, "action"),
         ({"kind": "T2", "lam": None}, "lam"),

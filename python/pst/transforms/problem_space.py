@@ -146,7 +146,7 @@ class ProblemSpace:
             ("rotation", get_args(Rotation)),
         ):
             value = getattr(self, name)
-            if isinstance(value, bool) or value not in choices:
+            if isinstance(value, bool) or value not in choices or type(value) is not type(choices[0]):
                 raise ValueError(f"{name}: expected one of {choices}, got {value!r}")
         if self.frame == "yaw" and self.dim != 3:
             raise ValueError("frame: 'yaw' needs dim=3 (in SE(2) the full frame is the yaw frame)")
