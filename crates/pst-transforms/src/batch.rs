@@ -69,8 +69,11 @@ where
                 .chunks_exact(E)
                 .zip(out[span].chunks_exact_mut(E));
             for (j, (e, o)) in pairs.enumerate() {
-                apply(&prepared, as_array(e), as_array_mut(o))
-                    .map_err(at(entity_arg, row, Some(j)))?;
+                apply(&prepared, as_array(e), as_array_mut(o)).map_err(at(
+                    entity_arg,
+                    row,
+                    Some(j),
+                ))?;
             }
         }
         Ok(())
@@ -116,7 +119,11 @@ where
         });
     }
     let run = |first: usize, input: &[f64], out: &mut [f64]| {
-        for (i, (p, o)) in input.chunks_exact(d).zip(out.chunks_exact_mut(d)).enumerate() {
+        for (i, (p, o)) in input
+            .chunks_exact(d)
+            .zip(out.chunks_exact_mut(d))
+            .enumerate()
+        {
             apply(p, o).map_err(at(arg, first + i, None))?;
         }
         Ok(())

@@ -134,7 +134,10 @@ mod tests {
             entity: Some(2),
             fault: Fault::NonFinite,
         };
-        assert_eq!(error.to_string(), "poses: non-finite value at row 7, entity 2");
+        assert_eq!(
+            error.to_string(),
+            "poses: non-finite value at row 7, entity 2"
+        );
         assert_eq!(
             error.message(&[2, 5]),
             "poses: non-finite value at poses[1, 2, 2]"

@@ -17,23 +17,37 @@ use crate::validate::{finite, radius};
 #[inline(always)]
 pub fn project_point(point: &[f64], lam: f64, out: &mut [f64]) -> Result<(), Fault> {
     finite(point)?;
-    let norm = norm(point);
-    let scale = if norm < lam { 1.0 } else { lam / norm };
+    let scale = scale(point, lam);
     for (o, &p) in out.iter_mut().zip(point) {
         *o = p * scale;
     }
     Ok(())
 }
 
-/// The Euclidean norm, exact to rounding even where the squares of finite values overflow.
+/// The factor that brings `point` into the `lam`-ball: 1 inside, `lam / |point|` outside.
 #[inline(always)]
-fn norm(point: &[f64]) -> f64 {
-    let norm = point.iter().map(|p| p * p).sum::<f64>().sqrt();
-    if norm.is_finite() {
-        return norm;
+fn scale(point: &[f64], lam: f64) -> f64 {
+    // Below this (or past f64::MAX) the sum of squares has lost digits to underflow (overflow).
+    const TINY: f64 = 1e-250;
+    let norm2: f64 = point.iter().map(|p| p * p).sum();
+    if norm2.is_finite() && norm2 > TINY {
+        let norm = norm2.sqrt();
+        return if norm < lam { 1.0 } else { lam / norm };
     }
     let largest = point.iter().fold(0.0_f64, |m, p| m.max(p.abs()));
-    largest * point.iter().map(|p| (p / largest).powi(2)).sum::<f64>().sqrt()
+    if largest == 0.0 {
+        return 1.0;
+    }
+    let relative = point
+        .iter()
+        .map(|p| (p / largest).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    if largest * relative < lam {
+        1.0
+    } else {
+        lam / largest / relative
+    }
 }
 
 /// Projects `points` (rows of `d` values) onto the `lam`-ball; see [`project_point`].

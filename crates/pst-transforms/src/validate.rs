@@ -58,9 +58,7 @@ pub fn radius(lam: f64) -> Result<(), TransformError> {
 /// Refuses a row holding a NaN or an infinity.
 #[inline(always)]
 pub fn finite(values: &[f64]) -> Result<(), Fault> {
-    // One comparison per row instead of one branch per value: NaN and ±inf make `x - x` NaN.
-    let all = values.iter().fold(0.0, |acc, &x| acc + (x - x));
-    if all == 0.0 {
+    if values.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
         Err(Fault::NonFinite)
@@ -86,7 +84,10 @@ mod tests {
 
     #[test]
     fn entity_shape_accepts_matching_leading_dims() {
-        assert_eq!(entity_shape(&[10, 5, 7], 7, "poses", &[10, 5, 4, 7], 7), Ok(4));
+        assert_eq!(
+            entity_shape(&[10, 5, 7], 7, "poses", &[10, 5, 4, 7], 7),
+            Ok(4)
+        );
         assert_eq!(entity_shape(&[7], 7, "poses", &[0, 7], 7), Ok(0));
         assert_eq!(entity_shape(&[0, 3], 3, "points", &[0, 2, 2], 2), Ok(2));
     }
@@ -99,12 +100,18 @@ mod tests {
             "poses: expected shape (..., K, 7) with the leading dims of frame (1000,), got (1000, 4, 6)"
         );
         let error = entity_shape(&[1000, 6], 7, "poses", &[1000, 4, 7], 7).unwrap_err();
-        assert_eq!(error.to_string(), "frame: expected shape (..., 7), got (1000, 6)");
+        assert_eq!(
+            error.to_string(),
+            "frame: expected shape (..., 7), got (1000, 6)"
+        );
         let error = entity_shape(&[], 3, "points", &[2], 2).unwrap_err();
         assert_eq!(error.to_string(), "frame: expected shape (..., 3), got ()");
         for bad in [&[3, 4, 7][..], &[5, 7], &[2, 4, 7, 7]] {
             let error = entity_shape(&[2, 7], 7, "poses", bad, 7).unwrap_err();
-            assert!(matches!(error, TransformError::Shape { arg: "poses", .. }), "{bad:?}");
+            assert!(
+                matches!(error, TransformError::Shape { arg: "poses", .. }),
+                "{bad:?}"
+            );
         }
     }
 
