@@ -58,6 +58,9 @@ class QuickProfile:
     seeds: int
     demos: int | None = None
     """Demonstrations; None: the task's paper count."""
+    eval_id: int | None = None
+    """ID evaluation starts; None: the task's paper count (so for `eval_ood`)."""
+    eval_ood: int | None = None
     num_inference_steps: int | None = None
     """Denoising steps of the Diffusion Policy at evaluation; None: the paper's."""
     sampler: Literal["ddpm", "ddim"] | None = None
@@ -65,7 +68,12 @@ class QuickProfile:
 
 QUICK: dict[PolicyKind, QuickProfile] = {
     "mlp": QuickProfile(epochs=40, batch_size=256, seeds=3),
-    "diffusion": QuickProfile(epochs=20, batch_size=256, seeds=1, num_inference_steps=8, sampler="ddim"),
+    # A 9 M-parameter transformer: on 2 CPU cores one optimiser step of 256 samples takes seconds
+    # and one DDIM step on 500 starts about 2 s, so this profile is a preview of the pipeline,
+    # not a reproduction; `--profile paper --device cuda` is the real experiment.
+    "diffusion": QuickProfile(
+        epochs=2, batch_size=256, seeds=1, demos=50, eval_id=20, eval_ood=80, num_inference_steps=8, sampler="ddim"
+    ),
 }
 
 
@@ -164,6 +172,7 @@ def make_run_config(
     train = base if base is not None else paper_config(policy, env)
     if train.policy.type != policy:
         raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
+    n_eval_id, n_eval_ood = task.n_eval_id, task.n_eval_ood
     if profile == "paper":
         n_seeds, n_demos = PAPER_SEEDS[policy], task.n_demos
     else:
@@ -175,6 +184,7 @@ def make_run_config(
                 policy=dataclasses.replace(train.policy, num_inference_steps=quick.num_inference_steps, sampler=quick.sampler),
             )
         n_seeds, n_demos = quick.seeds, quick.demos or task.n_demos
+        n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
     if epochs is not None:
         train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
     seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(n_seeds))
@@ -189,8 +199,8 @@ def make_run_config(
         seeds=seeds,
         train=train,
         demos=demos if demos is not None else n_demos,
-        eval_id=eval_id if eval_id is not None else task.n_eval_id,
-        eval_ood=eval_ood if eval_ood is not None else task.n_eval_ood,
+        eval_id=eval_id if eval_id is not None else n_eval_id,
+        eval_ood=eval_ood if eval_ood is not None else n_eval_ood,
         device=device,
         data_dir=data_dir,
     )
