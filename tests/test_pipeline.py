@@ -202,7 +202,7 @@ def test_run_writes_results_report_and_figures(tmp_path):
     # Every space and seed was scored on the very same starts.
     starts = {(e["space"], e["seed"]): [tuple(x["init"]) for x in episodes if (x["space"], x["seed"]) == (e["space"], e["seed"])] for e in episodes}  # noqa: E501
     assert len({tuple(v) for v in starts.values()}) == 1
-    for name in ("report.md", "binned.png", "heatmaps.png", "eval_sets.npz", "run.json"):
+    for name in ("report.md", "binned.png", "heatmaps.png", "eval_sets.npz", "run_config.json"):
         assert (out / name).is_file()
     assert (tmp_path / "data" / f"toy-reach-{cfg.demos}-0.mcap").is_file()
     screen = summary_screen(results, out)

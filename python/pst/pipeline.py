@@ -4,7 +4,7 @@ and write the report.
 
 A run directory holds everything a run produces and is enough to resume it::
 
-    run.json            the resolved configuration (a resumed run must match it)
+    run_config.json     the resolved configuration (a resumed run must match it)
     eval_sets.npz       the fixed evaluation starts
     train/<tag>/seed<k>/ checkpoints of one training (tag: P, T1, T2 or T2-lam<λ>)
     eval/<tag>-seed<k>.json  per-episode records of one evaluation
@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import platform
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,7 +78,7 @@ QUICK: dict[PolicyKind, QuickProfile] = {
 
 @dataclass(frozen=True)
 class RunConfig:
-    """Everything one run of the main job depends on; stored as run.json in the run directory.
+    """Everything one run of the main job depends on; stored as run_config.json in the run directory.
 
     Attributes:
         env: the task (`pst.tasks.TASK_NAMES`).
@@ -255,15 +254,16 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
 
 
 def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
-    """Store run.json in a new run directory; refuse to resume one made with another config."""
-    path = run_dir / "run.json"
+    """Store run_config.json in a new run directory; refuse to resume one made with another
+    configuration. The device is not part of a run's identity: a run may resume elsewhere."""
+    path = run_dir / "run_config.json"
     mine = json.loads(json.dumps(cfg.to_dict()))  # tuples as lists, as read back
     if not path.exists():
         write_json_atomic(path, mine)
         return
     stored = json.loads(path.read_text())
-    if stored != mine:
-        diff = sorted(k for k in set(stored) | set(mine) if stored.get(k) != mine.get(k))
+    diff = sorted(k for k in set(stored) | set(mine) if k != "device" and stored.get(k) != mine.get(k))
+    if diff:
         raise ValueError(
             f"out: {run_dir} holds a run with another configuration (differs in {', '.join(diff)}); use another --out"
         )
