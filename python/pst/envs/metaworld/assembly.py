@@ -113,6 +113,7 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
     """
 
     pose_dim = 3
+    horizon = HORIZON
     gripper_index = 4
 
     def __init__(self, render_mode: str | None = None) -> None:

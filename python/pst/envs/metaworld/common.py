@@ -115,6 +115,8 @@ class MetaWorldEnv(gym.Env[dict, np.ndarray], abc.ABC):
 
     pose_dim: int
     """Numbers in `options["object_pose"]`."""
+    horizon: int
+    """Env steps after which `step` reports `truncated` (the task's evaluation horizon)."""
     gripper_index: int
     """Index of the gripper command in the action (+1 closes)."""
 
@@ -212,7 +214,7 @@ class MetaWorldEnv(gym.Env[dict, np.ndarray], abc.ABC):
     def step(self, action: np.ndarray):
         """Apply one action (layout in the subclass) for 12.5 ms of simulated time.
 
-        Never terminates; truncation is left to the registered `TimeLimit`.
+        Never terminates; truncates once `horizon` steps have run since the reset.
         """
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape or not np.isfinite(a).all():
@@ -229,7 +231,7 @@ class MetaWorldEnv(gym.Env[dict, np.ndarray], abc.ABC):
         self._steps += 1
         reward, info = self._evaluate(a)
         info["initial_distance"] = self._initial_distance
-        return self._observe(), reward, False, False, info
+        return self._observe(), reward, False, self._steps >= self.horizon, info
 
     # ---- shared observation pieces -------------------------------------------------------
 

@@ -69,6 +69,7 @@ class MetaWorldPickPlaceEnv(MetaWorldEnv):
     """
 
     pose_dim = 2
+    horizon = HORIZON
     gripper_index = 3
 
     def __init__(self, render_mode: str | None = None) -> None:

@@ -1,0 +1,275 @@
+"""`metaworld-pickplace` and `metaworld-assembly` as pipeline tasks.
+
+Lengths are metres, angles radians. Initial states are the object poses the envs' reset option
+takes: PickPlace `(x, y)` the cube's centre, Assembly `(x, y, yaw)` the handle's centre and the
+tool's yaw (see pst.envs.metaworld). ID starts are uniform in the ID rectangle (Assembly: yaw
+uniform in [0, 2π)), OOD starts uniform in the OOD rectangle minus the ID one; Assembly starts
+whose ring or shaft would overlap the peg are redrawn. Every start of both rectangles is within
+the arm's reach (measured with the experts, docs/METAWORLD.md), so none is excluded for reach.
+
+`ood_distance` is the largest normalised outward excess over the four sides of the ID
+rectangle: for a start below the ID rectangle's low x edge it is
+`(id_low_x - x) / (id_low_x - ood_low_x)`, likewise for the other sides; 0 inside the ID
+rectangle, 1 on the OOD rectangle's edge (a Chebyshev distance scaled per side).
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pst.data.dataset import Layout
+from pst.data.episode import Episode
+from pst.tasks.base import BatchEnv, Split, Task
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from pst.transforms import ProblemSpace
+
+DEMO_TAIL = 20
+"""Steps a demonstration goes on after its first success (then it ends): evaluation scores
+the last step, so the demonstrations show the object held at the goal, not only reached."""
+
+
+class _MetaWorldTask(Task):
+    """What the two tasks share; subclasses name the env module and the task's numbers."""
+
+    frame: str
+    entity: str
+    target: str
+    id_low: np.ndarray
+    id_high: np.ndarray
+    ood_low: np.ndarray
+    ood_high: np.ndarray
+
+    @abc.abstractmethod
+    def _env_cls(self) -> type:
+        """The gymnasium env class (picklable, made anew in each worker)."""
+
+    @abc.abstractmethod
+    def _expert(self):
+        """The batched scripted expert: `Observation (N, ...)` -> actions `(N, D_a)`."""
+
+    def _feasible(self, inits: np.ndarray) -> np.ndarray:
+        return np.ones(len(inits), dtype=bool)
+
+    def _check_inits(self, inits: np.ndarray) -> np.ndarray:
+        d = len(self.layout.init)
+        arr = np.asarray(inits, dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[1] != d:
+            raise ValueError(f"inits: expected object poses of shape (n, {d}) = {self.layout.init}, got {arr.shape}")
+        if not np.isfinite(arr).all():
+            raise ValueError("inits: contains non-finite values")
+        return arr
+
+    def params(self) -> dict:
+        return {
+            **super().params(),
+            "id_rectangle": [self.id_low.tolist(), self.id_high.tolist()],
+            "ood_rectangle": [self.ood_low.tolist(), self.ood_high.tolist()],
+            "demo_tail": DEMO_TAIL,
+            "action": "delta",
+        }
+
+    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> "ProblemSpace":
+        """P, T1 or T2 in SE(3) with delta-position actions (the env's units: 1 moves the hand's
+        target 1 cm) and rot6d orientation features (continuous over the tool's yaw); `lam`
+        (m) is used by T2 only, `default_lam` when None."""
+        from pst.transforms.problem_space import ProblemSpace
+
+        if kind not in ("P", "T1", "T2"):
+            raise ValueError(f"kind: expected 'P', 'T1' or 'T2', got {kind!r}")
+        return ProblemSpace(
+            kind=kind,  # type: ignore[arg-type]
+            dim=3,
+            frame=self.frame,  # type: ignore[arg-type]
+            action="delta",
+            entity_names=self.layout.entities,
+            target_names=self.layout.targets,
+            extra_names=self.layout.extras,
+            action_extra_names=("gripper",),
+            lam=(self.default_lam if lam is None else float(lam)) if kind == "T2" else None,
+            history=history,
+            chunk=chunk,
+            rotation="rot6d",
+        )
+
+    def _draw(self, rng: np.random.Generator, split: Split, n: int) -> np.ndarray:
+        low, high = (self.id_low, self.id_high) if split == "id" else (self.ood_low, self.ood_high)
+        xy = rng.uniform(low, high, size=(n, 2))
+        if len(self.layout.init) == 3:
+            return np.concatenate((xy, rng.uniform(0.0, 2.0 * math.pi, size=(n, 1))), axis=1)
+        return xy
+
+    def sample_initial_states(self, split: Split, n: int, seed: int) -> np.ndarray:
+        """`(n, D_init)` starts of `split`, the same for the same seed (rejection sampling from
+        the split's region)."""
+        if split not in ("id", "ood"):
+            raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n: expected an int >= 0, got {n!r}")
+        rng = np.random.default_rng(seed)
+        out = np.empty((0, len(self.layout.init)))
+        while len(out) < n:
+            cand = self._draw(rng, split, 2 * (n - len(out)) + 8)
+            keep = self._feasible(cand)
+            if split == "ood":
+                keep &= self.ood_distance(cand) > 0.0
+            out = np.concatenate((out, cand[keep]))
+        return out[:n]
+
+    def ood_distance(self, inits: np.ndarray) -> np.ndarray:
+        """`(n,)` the scaled Chebyshev excess over the ID rectangle (module docstring)."""
+        xy = self._check_inits(inits)[:, :2]
+        below = (self.id_low - xy) / (self.id_low - self.ood_low)
+        above = (xy - self.id_high) / (self.ood_high - self.id_high)
+        return np.maximum(np.maximum(below, above).max(axis=1), 0.0)
+
+    def object_position(self, inits: np.ndarray) -> np.ndarray:
+        """`(n, 2)` the object's start `x, y` in metres."""
+        return self._check_inits(inits)[:, :2].copy()
+
+    def draw_id_region(self, ax: "Axes") -> None:
+        """The ID rectangle in red."""
+        from matplotlib.patches import Rectangle
+
+        w, h = self.id_high - self.id_low
+        ax.add_patch(Rectangle(tuple(self.id_low), w, h, fill=False, edgecolor="red", linewidth=1.5))
+
+    def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
+        """One env per row of `inits` in worker processes (pst.eval.parallel), reset to it."""
+        from pst.eval.parallel import ProcessBatchEnv
+
+        inits = self._check_inits(inits)
+        return ProcessBatchEnv(self._env_cls(), [{"object_pose": tuple(map(float, p))} for p in inits])
+
+    def collect_demos(self, n: int, seed: int) -> list[Episode]:
+        """`n` expert episodes from `sample_initial_states("id", n, seed)`, stepped together
+        across processes. Each ends `DEMO_TAIL` steps after its first success or at the horizon;
+        all are kept, with `success` recorded."""
+        from tqdm import tqdm
+
+        from pst.transforms.observation import Observation
+
+        inits = self.sample_initial_states("id", n, seed)
+        expert = self._expert()
+        env = self.make_batch_env(inits)
+        try:
+            obs = env.reset()
+            history, actions, rewards = [], [], []
+            length = np.full(n, self.horizon)
+            first = np.full(n, -1)
+            with tqdm(total=self.horizon, desc=f"{self.name} expert", unit="step", leave=False) as bar:
+                for t in range(self.horizon):
+                    action = expert(obs)
+                    history.append(obs)
+                    obs, reward, info = env.step(action)
+                    actions.append(action)
+                    rewards.append(reward)
+                    newly = info["is_success"] & (first < 0)
+                    first[newly] = t
+                    length[newly] = np.minimum(t + 1 + DEMO_TAIL, self.horizon)
+                    bar.update()
+                    bar.set_postfix(success=f"{(first >= 0).mean():.0%}")
+                    if t + 1 >= length.max():
+                        break
+        finally:
+            env.close()
+        structured = Observation.stack(history, axis=1)
+        actions_, rewards_ = np.stack(actions, axis=1), np.stack(rewards, axis=1)
+        return [
+            Episode(
+                obs=structured[i, : length[i]],
+                actions=actions_[i, : length[i]],
+                rewards=rewards_[i, : length[i]],
+                init=inits[i],
+                success=bool(first[i] >= 0),
+                meta={"seed": seed, "index": i, "first_success_step": int(first[i])},
+            )
+            for i in range(n)
+        ]
+
+
+class PickPlaceTask(_MetaWorldTask):
+    """`metaworld-pickplace`: bring the cube to the fixed goal 20 cm above the table."""
+
+    name = "metaworld-pickplace"
+    default_lam = 0.1
+    n_demos = 100
+    n_eval_id = 100
+    n_eval_ood = 450
+    frame = "translation"
+    layout = Layout(
+        pose="SE3",
+        entities=("cube",),
+        targets=("goal",),
+        extras=("gripper",),
+        actions=("dx", "dy", "dz", "gripper"),
+        init=("x", "y"),
+        dt=0.0125,
+    )
+
+    def __init__(self) -> None:
+        from pst.envs.metaworld import pickplace
+
+        self._mod = pickplace
+        self.horizon = pickplace.HORIZON
+        self.id_low, self.id_high = pickplace.ID_LOW, pickplace.ID_HIGH
+        self.ood_low, self.ood_high = pickplace.OOD_LOW, pickplace.OOD_HIGH
+
+    def params(self) -> dict:
+        return {**super().params(), "goal": self._mod.GOAL.tolist(), "success_distance": self._mod.SUCCESS_RADIUS}
+
+    def _env_cls(self):
+        return self._mod.MetaWorldPickPlaceEnv
+
+    def _expert(self):
+        from pst.envs.metaworld.experts import pickplace_expert
+
+        return pickplace_expert
+
+
+class AssemblyTask(_MetaWorldTask):
+    """`metaworld-assembly`: pick the tool up by its handle and drop the ring over the peg."""
+
+    name = "metaworld-assembly"
+    default_lam = 0.2
+    n_demos = 200
+    n_eval_id = 100
+    n_eval_ood = 450
+    frame = "yaw"
+    layout = Layout(
+        pose="SE3",
+        entities=("tool",),
+        targets=("peg",),
+        extras=("gripper",),
+        actions=("dx", "dy", "dz", "yaw", "gripper"),
+        init=("x", "y", "yaw"),
+        dt=0.0125,
+    )
+
+    def __init__(self) -> None:
+        from pst.envs.metaworld import assembly
+
+        self._mod = assembly
+        self.horizon = assembly.HORIZON
+        self.id_low, self.id_high = assembly.ID_LOW, assembly.ID_HIGH
+        self.ood_low, self.ood_high = assembly.OOD_LOW, assembly.OOD_HIGH
+
+    def params(self) -> dict:
+        return {**super().params(), "peg_top": self._mod.PEG_TOP.tolist(), "yaw_rate": self._mod.YAW_RATE}
+
+    def _feasible(self, inits: np.ndarray) -> np.ndarray:
+        return self._mod.clear_of_peg(inits)
+
+    def _env_cls(self):
+        return self._mod.MetaWorldAssemblyEnv
+
+    def _expert(self):
+        from pst.envs.metaworld.experts import assembly_expert
+
+        return assembly_expert
