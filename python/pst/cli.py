@@ -51,7 +51,8 @@ def _run_collect(args: argparse.Namespace) -> int:
         f"{task.name}: {len(episodes)} episodes, success {successes.mean():.1%} ({successes.sum()}/{len(episodes)}), "
         f"mean length {lengths.mean():.1f} steps (successful {lengths[successes].mean() if successes.any() else float('nan'):.1f})"
     )
-    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
+    size = path.stat().st_size
+    print(f"wrote {path} ({size / 1e6:.1f} MB)" if size >= 1e5 else f"wrote {path} ({size / 1e3:.1f} kB)")
     return 0
 
 
