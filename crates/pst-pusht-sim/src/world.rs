@@ -14,17 +14,22 @@ use rapier2d::prelude::*;
 
 use crate::geometry::{
     keypoint_from_origin, origin_from_keypoint, rotate, wrap_angle, AGENT_RADIUS, DT, KP,
-    KV, SUBSTEPS, T_AREA, T_BOXES, T_MASS, T_REACH, WORLD_SIZE,
+    KV, SUBSTEPS, T_AREA, T_BOXES, T_MASS, T_OUTLINE, T_REACH, WORLD_SIZE,
 };
 
-/// Mass of the agent disc. Much heavier than the T (mass 1) so that it pushes the T almost
-/// as Chi et al.'s kinematic agent does (the T takes ~99% of the agent's normal velocity),
+/// Mass of the agent disc. Heavier than the T (mass 1) so that it pushes the T much as Chi et
+/// al.'s kinematic agent does (the T takes ~90% of the agent's normal velocity in a substep),
 /// yet finite, so that a T pinned against a wall stops the agent.
-pub const AGENT_MASS: f64 = 100.0;
+pub const AGENT_MASS: f64 = 10.0;
+/// Solver iterations added while the T is near a wall: the chain agent–T–wall with a mass
+/// ratio of 10 needs them to converge (4 leave the agent sinking into a pinned T).
+const PINNED_EXTRA_ITERATIONS: usize = 60;
 /// Thickness of the walls outside the world square, px.
 const WALL_THICKNESS: f32 = 200.0;
 /// Rapier length unit: our lengths are px, objects are ~100 px.
 const LENGTH_UNIT: f32 = 100.0;
+/// Natural frequency of the soft contacts, Hz.
+const CONTACT_HZ: f32 = 120.0;
 /// Clearance beyond which a substep cannot create a contact, px: above rapier's prediction
 /// distance (0.02 length units = 2 px) plus f32 rounding of positions near 1500 px.
 const CLEARANCE: f64 = 4.0;
@@ -62,6 +67,10 @@ impl Contacts {
         // no guess for this one, and without warm starting a substep depends only on the state.
         ip.warmstart_coefficient = 0.0;
         ip.contact_recycling = false;
+        // Stiffer contacts than rapier's default (30 Hz, 60 Hz against fixed bodies): under the
+        // full PD force a pinned T would otherwise let the disc sink ~3 px into it.
+        ip.contact_softness.natural_frequency = CONTACT_HZ;
+        ip.static_contact_softness.natural_frequency = 2.0 * CONTACT_HZ;
 
         let size = WORLD_SIZE as f32;
         let half = size / 2.0;
@@ -121,6 +130,11 @@ impl Contacts {
         block.set_position(Pose::new(Vector::new(o[0] as f32, o[1] as f32), state.block[2] as f32), true);
         block.set_linvel(Vector::ZERO, true);
         block.set_angvel(0.0, true);
+        let near_wall = T_OUTLINE.iter().any(|v| {
+            let p = rotate(*v, state.block[2]);
+            [o[0] + p[0], o[1] + p[1]].iter().any(|&c| c < CLEARANCE || c > WORLD_SIZE - CLEARANCE)
+        });
+        block.set_additional_solver_iterations(if near_wall { PINNED_EXTRA_ITERATIONS } else { 0 });
         let agent = &mut self.world.bodies[self.agent];
         agent.set_translation(Vector::new(state.agent[0] as f32, state.agent[1] as f32), true);
         agent.set_linvel(

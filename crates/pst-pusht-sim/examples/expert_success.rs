@@ -1,3 +1,5 @@
+//! Success rate and first-success steps of the scripted expert over 200 seeded starts:
+//! `cargo run --release -p pst-pusht-sim --example expert_success [id|ood]`.
 use pst_pusht_sim::*;
 use std::time::Instant;
 fn main() {
