@@ -250,3 +250,20 @@ def test_cached_dataset_must_match(tmp_path):
     pipeline.dataset_path(other).replace(path)
     with pytest.raises(ValueError, match="seed"):
         pipeline.collect_or_load(cfg, ReachTask(), log=lambda *_: None)
+
+
+def test_diffusion_policy_runs_through_the_same_pipeline(tmp_path):
+    from pst.policies import DiffusionConfig
+
+    base = TrainConfig(
+        policy=DiffusionConfig(n_layers=1, d_model=32, n_heads=2, chunk=4, n_action_steps=2, num_train_timesteps=10,
+                               num_inference_steps=4, warmup_steps=0),
+        epochs=1, batch_size=32,
+    )  # fmt: skip
+    cfg = make_run_config("toy-reach", "diffusion", "default", spaces=("P", "T1"), seeds=(0,), epochs=1,
+                          data_dir=str(tmp_path / "data"), device="cpu", task=ReachTask(), base=base,
+                          eval_id=3, eval_ood=4)  # fmt: skip
+    assert (cfg.train.policy.history, cfg.train.policy.chunk) == (2, 4)
+    results = run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
+    assert len(results["episodes"]) == 2 * 7
+    assert {r["label"] for r in results["summary"]} == {"P", "T1"}
