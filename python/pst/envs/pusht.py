@@ -1,0 +1,268 @@
+"""The paper's PushT as gymnasium envs, stepped in Rust (crates/pst-pusht-sim).
+
+Lengths in px, y growing downwards (Chi et al.'s convention), world `[0, 1500]²`, target at
+its centre. Observation float64 `(5,)`: `agent_x, agent_y, keypoint_x, keypoint_y, theta`,
+the keypoint being the T's area centroid and `theta` in (-π, π]. Action float64 `(2,)`: the
+commanded agent position (`action_mode="absolute"`) or an offset from the agent's position
+(`"delta"`); commands outside the walls are clamped. Reward: minus the keypoint's distance to
+the target, px. Episodes last `horizon` steps (truncation); success does not end them, since
+the paper scores the final reward. See docs/PUSHT.md.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from pst import _native
+from pst.envs.render import draw_frame
+
+ActionMode = Literal["absolute", "delta"]
+Split = Literal["id", "ood"]
+
+WORLD_SIZE = 1500.0
+HORIZON = 300
+"""Env steps per episode (10 Hz): the expert solves the farthest OOD starts in ~120."""
+SUCCESS_DISTANCE = 20.0
+"""An episode succeeds when the keypoint ends within this distance of the target, px."""
+
+_OBS_LOW = np.array([0.0, 0.0, 0.0, 0.0, -np.pi])
+_OBS_HIGH = np.array([WORLD_SIZE, WORLD_SIZE, WORLD_SIZE, WORLD_SIZE, np.pi])
+
+
+def sample_initial_poses(split: Split, n: int, seed: int) -> np.ndarray:
+    """`(n, 3)` keypoint poses `(x, y, theta)`: keypoint uniform in area on the split's torus
+    around the target (ID radii [32, 180] px, OOD [180, 534] px), theta uniform, poses whose T
+    would come within 5 px of the agent's start drawn again. Reproducible from `seed`."""
+    if split not in ("id", "ood"):
+        raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
+    return _native.pusht_sample_poses(split, int(n), int(seed))
+
+
+def _check_mode(action_mode: str) -> None:
+    if action_mode not in ("absolute", "delta"):
+        raise ValueError(f"action_mode: expected 'absolute' or 'delta', got {action_mode!r}")
+
+
+def _action_space(action_mode: ActionMode) -> gym.spaces.Box:
+    if action_mode == "absolute":
+        return gym.spaces.Box(0.0, WORLD_SIZE, (2,), np.float64)
+    return gym.spaces.Box(-WORLD_SIZE, WORLD_SIZE, (2,), np.float64)
+
+
+def _observation_space() -> gym.spaces.Box:
+    return gym.spaces.Box(_OBS_LOW, _OBS_HIGH, (5,), np.float64)
+
+
+def _pose_option(options: dict[str, Any] | None, n: int) -> np.ndarray | None:
+    if not options or options.get("block_pose") is None:
+        return None
+    pose = np.ascontiguousarray(options["block_pose"], dtype=np.float64)
+    if pose.shape not in ((3,), (n, 3)):
+        raise ValueError(f"block_pose: expected shape (3,) or ({n}, 3), got {pose.shape}")
+    return np.ascontiguousarray(np.broadcast_to(pose, (n, 3)))
+
+
+def _split_option(options: dict[str, Any] | None) -> Split:
+    split = (options or {}).get("split", "id")
+    if split not in ("id", "ood"):
+        raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
+    return split
+
+
+class RustPushTEnv(gym.Env):
+    """One PushT env (`gymnasium.make("pst/RustPushT-v0")`).
+
+    `reset(seed=..., options={"block_pose": (x, y, theta)})` starts from an exact keypoint
+    pose; without it reset draws an ID start, or an OOD one with `options={"split": "ood"}`.
+    `info`: `distance` (px), `is_success` (distance <= 20 px), `initial_distance` (px).
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
+
+    def __init__(self, render_mode: str | None = None, action_mode: ActionMode = "absolute", horizon: int = HORIZON):
+        _check_mode(action_mode)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']}, got {render_mode!r}")
+        if horizon < 1:
+            raise ValueError(f"horizon: expected at least 1, got {horizon}")
+        self.render_mode = render_mode
+        self.action_mode = action_mode
+        self.horizon = int(horizon)
+        self.observation_space = _observation_space()
+        self.action_space = _action_space(action_mode)
+        self._batch = _native.PushTBatch(1, action_mode, 1)
+        self._obs = np.zeros((1, 5))
+        self._reward = np.zeros(1)
+        self._t = 0
+        self._initial_distance = 0.0
+        self._window = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        pose = _pose_option(options, 1)
+        if pose is None:
+            pose = sample_initial_poses(_split_option(options), 1, int(self.np_random.integers(2**63)))
+        self._batch.reset(np.zeros(1, np.int64), pose)
+        self._batch.observe(self._obs)
+        self._t = 0
+        self._initial_distance = float(self._batch.initial_distance()[0])
+        distance = self._initial_distance
+        if self.render_mode == "human":
+            self.render()
+        return self._obs[0].copy(), self._info(distance)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action: expected shape (2,), got {a.shape}")
+        self._batch.step(a.reshape(1, 2), self._obs, self._reward)
+        self._t += 1
+        reward = float(self._reward[0])
+        if self.render_mode == "human":
+            self.render()
+        return self._obs[0].copy(), reward, False, self._t >= self.horizon, self._info(-reward)
+
+    def _info(self, distance: float) -> dict[str, Any]:
+        return {
+            "distance": distance,
+            "is_success": distance <= SUCCESS_DISTANCE,
+            "initial_distance": self._initial_distance,
+        }
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() needs render_mode='rgb_array' or 'human'")
+            return None
+        frame = draw_frame(self._obs[0])
+        if self.render_mode == "rgb_array":
+            return frame
+        import pygame
+
+        if self._window is None:
+            pygame.display.init()
+            self._window = pygame.display.set_mode(frame.shape[1::-1])
+            self._clock = pygame.time.Clock()
+        pygame.event.pump()
+        self._window.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
+        pygame.display.flip()
+        self._clock.tick(self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._window is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._window = None
+
+
+class RustPushTVec(VectorEnv):
+    """`num_envs` PushT envs whose whole batch steps in Rust in one call (GIL released).
+
+    `reset(seed=s)` seeds env i with `s + i`; `options={"block_pose": (N, 3)}` (or `(3,)` for
+    all) starts from exact poses, `{"split": "ood"}` draws OOD starts. Autoreset is gymnasium's
+    NEXT_STEP mode: the step after an env's episode ends resets it (its action is ignored,
+    reward 0, neither terminated nor truncated) with the options of the last `reset` (the same
+    pose, or a new draw from the same split). `num_threads`: 1 steps in the calling thread,
+    `None` uses all cores. Infos are arrays `(N,)`: `distance`, `is_success`, `initial_distance`.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int,
+        action_mode: ActionMode = "absolute",
+        horizon: int = HORIZON,
+        num_threads: int | None = None,
+    ):
+        _check_mode(action_mode)
+        if num_envs < 1:
+            raise ValueError(f"num_envs: expected at least 1, got {num_envs}")
+        if horizon < 1:
+            raise ValueError(f"horizon: expected at least 1, got {horizon}")
+        self.num_envs = int(num_envs)
+        self.action_mode = action_mode
+        self.horizon = int(horizon)
+        self.single_observation_space = _observation_space()
+        self.single_action_space = _action_space(action_mode)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._batch = _native.PushTBatch(self.num_envs, action_mode, num_threads)
+        self._obs = np.zeros((self.num_envs, 5))
+        self._reward = np.zeros(self.num_envs)
+        self._t = np.zeros(self.num_envs, np.int64)
+        self._needs_reset = np.zeros(self.num_envs, bool)
+        self._rngs = [np.random.default_rng(i) for i in range(self.num_envs)]
+        self._poses: np.ndarray | None = None
+        self._split: Split = "id"
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed: expected an int or {self.num_envs} seeds, got {len(seeds)}")
+            self._rngs = [np.random.default_rng(s) for s in seeds]
+        self._poses = _pose_option(options, self.num_envs)
+        self._split = _split_option(options)
+        self._reset_envs(np.arange(self.num_envs))
+        self._batch.observe(self._obs)
+        return self._obs.copy(), self._infos(np.linalg.norm(self._obs[:, 2:4] - 750.0, axis=1))
+
+    def _reset_envs(self, indices: np.ndarray) -> None:
+        if self._poses is not None:
+            poses = self._poses[indices]
+        else:
+            poses = np.concatenate(
+                [sample_initial_poses(self._split, 1, int(self._rngs[i].integers(2**63))) for i in indices]
+            )
+        self._batch.reset(indices.astype(np.int64), np.ascontiguousarray(poses))
+        self._t[indices] = 0
+        self._needs_reset[indices] = False
+
+    def step(self, actions):
+        a = np.ascontiguousarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"actions: expected shape ({self.num_envs}, 2), got {a.shape}")
+        restart = np.flatnonzero(self._needs_reset)
+        self._batch.step(a, self._obs, self._reward)
+        self._t += 1
+        distance = -self._reward
+        truncated = self._t >= self.horizon
+        reward = self._reward.copy()
+        if restart.size:
+            self._reset_envs(restart)
+            self._batch.observe(self._obs)
+            reward[restart] = 0.0
+            truncated[restart] = False
+            distance[restart] = np.linalg.norm(self._obs[restart, 2:4] - 750.0, axis=1)
+        self._needs_reset |= truncated
+        return self._obs.copy(), reward, np.zeros(self.num_envs, bool), truncated, self._infos(distance)
+
+    def _infos(self, distance: np.ndarray) -> dict[str, Any]:
+        return {
+            "distance": distance,
+            "is_success": distance <= SUCCESS_DISTANCE,
+            "initial_distance": self._batch.initial_distance(),
+        }
+
+
+class PushTExpert:
+    """The seeded scripted expert (Rust, batched): `act(obs (N, 5)) -> (N, 2)` absolute
+    commands, a pure function of the observation and env i's parameters drawn from
+    `(seed, i)` (lead, gains, standoff, stop distance, noise level)."""
+
+    def __init__(self, num_envs: int, seed: int):
+        self.num_envs = int(num_envs)
+        self._expert = _native.PushTExpert(self.num_envs, int(seed))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        o = np.ascontiguousarray(obs, dtype=np.float64)
+        if o.shape != (self.num_envs, 5):
+            raise ValueError(f"obs: expected shape ({self.num_envs}, 5), got {o.shape}")
+        return self._expert.act(o)

@@ -1,0 +1,58 @@
+"""Frames of the PushT world as `(H, W, 3)` uint8 arrays, drawn with numpy alone."""
+
+from __future__ import annotations
+
+import numpy as np
+
+WORLD_SIZE = 1500.0
+TARGET = (750.0, 750.0)
+AGENT_RADIUS = 15.0
+KEYPOINT_Y = (120.0 * 30.0 * 15.0 + 30.0 * 90.0 * 75.0) / (120.0 * 30.0 + 30.0 * 90.0)
+# The T's rectangles in the body frame (origin at the middle of the bar's outer edge), px.
+T_BOXES = (((0.0, 15.0), (60.0, 15.0)), ((0.0, 75.0), (15.0, 45.0)))
+ID_RADII = (32.0, 180.0)
+OOD_RADII = (180.0, 534.0)
+
+BACKGROUND = (255, 255, 255)
+T_COLOUR = (119, 136, 153)
+AGENT_COLOUR = (65, 105, 225)
+TARGET_COLOUR = (220, 20, 60)
+ID_COLOUR = (255, 190, 190)
+OOD_COLOUR = (210, 210, 210)
+
+
+def draw_frame(obs: np.ndarray, size: int = 512) -> np.ndarray:
+    """`(size, size, 3)` uint8 frame of observation `obs (5,)` = agent x, y, keypoint x, y, θ.
+
+    The world's y axis points down the image, as in Chi et al.'s renderer; the ID torus is
+    outlined faintly in red and the OOD one in grey, the target is a red cross.
+    """
+    scale = WORLD_SIZE / size
+    centres = (np.arange(size) + 0.5) * scale
+    x, y = np.meshgrid(centres, centres)
+    frame = np.empty((size, size, 3), np.uint8)
+    frame[:] = BACKGROUND
+
+    r = np.hypot(x - TARGET[0], y - TARGET[1])
+    line = 1.5 * scale
+    for radius in OOD_RADII[1:]:
+        frame[np.abs(r - radius) < line] = OOD_COLOUR
+    for radius in ID_RADII:
+        frame[np.abs(r - radius) < line] = ID_COLOUR
+
+    ax, ay, kx, ky, theta = (float(v) for v in obs)
+    c, s = np.cos(theta), np.sin(theta)
+    dx, dy = x - kx, y - ky
+    bx, by = c * dx + s * dy, -s * dx + c * dy + KEYPOINT_Y
+    inside = np.zeros((size, size), bool)
+    for (cx, cy), (hx, hy) in T_BOXES:
+        inside |= (np.abs(bx - cx) <= hx) & (np.abs(by - cy) <= hy)
+    frame[inside] = T_COLOUR
+
+    arm = 12.0 * scale * 512 / size
+    cross = ((np.abs(x - TARGET[0]) < line) & (np.abs(y - TARGET[1]) < arm)) | (
+        (np.abs(y - TARGET[1]) < line) & (np.abs(x - TARGET[0]) < arm)
+    )
+    frame[cross] = TARGET_COLOUR
+    frame[np.hypot(x - ax, y - ay) <= AGENT_RADIUS] = AGENT_COLOUR
+    return frame
