@@ -200,6 +200,10 @@ def test_configs_round_trip_and_validate():
     assert (mw.policy.chunk, mw.policy.n_action_steps, mw.policy.attn_dropout, mw.batch_size) == (10, 8, 0.3, 256)
     with pytest.raises(ValueError, match="n_action_steps"):
         DiffusionConfig(chunk=4, n_action_steps=8)
+    # Execution starts at chunk entry history - 1, so 8 of 8 do not fit with two observations.
+    with pytest.raises(ValueError, match="n_action_steps"):
+        DiffusionConfig(chunk=8, n_action_steps=8)
+    assert DiffusionConfig(chunk=9, n_action_steps=8).n_action_steps == 8
     with pytest.raises(ValueError, match="d_model"):
         DiffusionConfig(d_model=30, n_heads=4)
     with pytest.raises(ValueError, match="config"):

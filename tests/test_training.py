@@ -51,24 +51,18 @@ def episodes(n: int = 6, length: int = 15, seed: int = 0) -> list[Episode]:
     return out
 
 
-def pusht_like_space(history: int, chunk: int) -> ProblemSpace:
+def pusht_like_space(history: int, chunk: int, kind: str = "P") -> ProblemSpace:
     return ProblemSpace(
-        kind="P",
+        kind=kind,  # type: ignore[arg-type]
         dim=2,
         frame="translation",
         action="absolute",
         entity_names=("block",),
         target_names=("goal",),
+        lam=150.0 if kind == "T2" else None,
         history=history,
         chunk=chunk,
     )
-
-
-class RelativeSpace(ProblemSpace):
-    """P's inputs, but targets relative to the current EE position (as T1 makes them)."""
-
-    def transform_actions(self, obs: Observation, actions: np.ndarray) -> np.ndarray:
-        return actions - obs.ee[:, -1, None, :2]
 
 
 def config_for(policy, epochs: int = 4) -> TrainConfig:
@@ -150,12 +144,13 @@ def test_resuming_into_another_runs_directory_is_refused(tmp_path: Path):
 
 def test_normaliser_statistics_are_those_of_the_transformed_data(tmp_path: Path):
     eps = episodes()
-    base = pusht_like_space(1, 1)
-    space = RelativeSpace(**{f: getattr(base, f) for f in base.__dataclass_fields__})
+    space = pusht_like_space(1, 1, "T1")
     result = train(config_for(TINY_MLP, epochs=1), eps, space, tmp_path, seed=0, device="cpu", progress=False)
     norm = load_checkpoint(result.checkpoint)["normalizer"]
     data = make_dataset(eps, space)
     rel = data.y.reshape(-1, 2)
+    # T1 targets are the next EE position in the current EE's frame: action - ee.
+    np.testing.assert_allclose(rel, np.concatenate([e.actions - e.obs.ee[:, :2] for e in eps]), atol=1e-9)
     world = np.concatenate([e.actions for e in eps])
     np.testing.assert_allclose(norm["y"]["scale"].numpy(), 1.0 / rel.std(0), rtol=1e-5)
     np.testing.assert_allclose(norm["y"]["offset"].numpy(), -rel.mean(0) / rel.std(0), rtol=1e-5)
@@ -164,10 +159,11 @@ def test_normaliser_statistics_are_those_of_the_transformed_data(tmp_path: Path)
     np.testing.assert_allclose(norm["x"]["scale"].numpy()[:4], 1.0 / data.x[:, :4].std(0), rtol=1e-5)
 
 
+@pytest.mark.parametrize("kind", ["P", "T2"])
 @pytest.mark.parametrize("policy", [TINY_MLP, TINY_DP], ids=["mlp", "diffusion"])
-def test_agent_from_checkpoint_acts_batched_in_world_frame(tmp_path: Path, policy):
+def test_agent_from_checkpoint_acts_batched_in_world_frame(tmp_path: Path, policy, kind):
     eps = episodes()
-    space = pusht_like_space(policy.history, policy.chunk)
+    space = pusht_like_space(policy.history, policy.chunk, kind)
     result = train(config_for(policy, epochs=2), eps, space, tmp_path, seed=0, device="cpu", progress=False)
     agent = Agent.from_checkpoint(result.checkpoint, "cpu", seed=11)
     assert (agent.history, agent.n_action_steps, agent.chunk) == (policy.history, policy.n_action_steps, policy.chunk)
@@ -181,7 +177,8 @@ def test_agent_from_checkpoint_acts_batched_in_world_frame(tmp_path: Path, polic
     agent.reset()
     pred = agent.policy.predict_action_chunk(x, generator=agent._generator)
     pred = (pred - state["normalizer"]["y"]["offset"]) / state["normalizer"]["y"]["scale"]
-    expected = space.inverse_action(obs, pred.double().numpy())[:, : policy.n_action_steps]
+    start = policy.history - 1
+    expected = space.inverse_action(obs, pred.double().numpy())[:, start : start + policy.n_action_steps]
     agent.reset()
     np.testing.assert_allclose(agent.act(obs), expected, rtol=1e-6, atol=1e-6)
     # A diffusion agent acts with the EMA weights, and repeats itself after reset.

@@ -51,7 +51,8 @@ def test_window_index_pads_both_edges():
     np.testing.assert_array_equal(idx.episode, [0, 0, 0, 1, 1])
     np.testing.assert_array_equal(idx.step, [0, 1, 2, 0, 1])
     np.testing.assert_array_equal(idx.obs, [[0, 0], [0, 1], [1, 2], [3, 3], [3, 4]])
-    np.testing.assert_array_equal(idx.actions, [[0, 1, 2], [1, 2, 2], [2, 2, 2], [3, 4, 4], [4, 4, 4]])
+    # The chunk starts at the oldest observation step, t - 1.
+    np.testing.assert_array_equal(idx.actions, [[0, 0, 1], [0, 1, 2], [1, 2, 2], [3, 3, 4], [3, 4, 4]])
 
 
 def test_gather_windows_histories_and_chunks():
@@ -63,16 +64,19 @@ def test_gather_windows_histories_and_chunks():
     for n, (e, t) in enumerate(zip(idx.episode, idx.step)):
         L = len(eps[e])
         hist = [100 * e + max(t - k, 0) for k in (2, 1, 0)]
-        chunk = [100 * e + min(t + k, L - 1) + 0.5 for k in range(4)]
+        chunk = [100 * e + min(max(t - 2 + k, 0), L - 1) + 0.5 for k in range(4)]
         np.testing.assert_array_equal(obs.ee[n, :, 0], hist)
         np.testing.assert_array_equal(obs.entities[n, :, 0, 0], np.array(hist) + 1000)
         np.testing.assert_array_equal(obs.extras[n, :, 0], hist)
         np.testing.assert_array_equal(actions[n, :, 0], chunk)
-    # The first sample of an episode repeats its first observation; the last repeats its last action.
+    # The first sample of an episode repeats its first observation and action; the last
+    # sample repeats its last action.
     first = np.flatnonzero(idx.step == 0)
     np.testing.assert_array_equal(obs.ee[first, :, 0], [[0, 0, 0], [100, 100, 100]])
+    np.testing.assert_array_equal(actions[first, :, 0], [[0.5, 0.5, 0.5, 1.5], [100.5, 100.5, 100.5, 101.5]])
     last = [5, 9]
-    np.testing.assert_array_equal(actions[last, :, 0], [[5.5] * 4, [103.5] * 4])
+    np.testing.assert_array_equal(obs.ee[last, :, 0], [[3, 4, 5], [101, 102, 103]])
+    np.testing.assert_array_equal(actions[last, :, 0], [[3.5, 4.5, 5.5, 5.5], [101.5, 102.5, 103.5, 103.5]])
 
 
 def test_make_dataset_transforms_whole_dataset_once():
@@ -82,10 +86,11 @@ def test_make_dataset_transforms_whole_dataset_once():
     assert space.calls == [("obs", 15), ("actions", 15)]
     assert data.x.shape == (15, 4) and data.y.shape == (15, 3, 2) and len(data) == 15
     assert data.feature_names == space.feature_names
-    # Sample (episode 1, t = 6): history ee.x = [105, 106], chunk relative to ee.x = 106.
+    # Sample (episode 1, t = 6, the last step): history ee.x = [105, 106], actions 105.5,
+    # 106.5 and the repeated 106.5, relative to the current ee.x = 106.
     n = int(np.flatnonzero((data.episode == 1) & (data.step == 6))[0])
     np.testing.assert_array_equal(data.x[n], [105, 105, 106, 106])
-    np.testing.assert_array_equal(data.y[n, :, 0], [0.5, 0.5, 0.5])
+    np.testing.assert_array_equal(data.y[n, :, 0], [-0.5, 0.5, 0.5])
     assert data.transform_s >= 0.0
 
 

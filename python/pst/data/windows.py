@@ -1,9 +1,15 @@
 """Training windows cut from world-frame episodes, then mapped into a problem space once.
 
 Sample `(e, t)` for every step `t` of every episode `e`: the observation history
-`obs[t - T_X + 1 .. t]` and the action chunk `actions[t .. t + T_A - 1]`. Near the episode
-edges the window is padded as Chi et al. pad it: steps before the start repeat the first
-observation, steps after the end repeat the last action (the demonstrator "stays").
+`obs[t - T_X + 1 .. t]` and the action chunk `actions[t - T_X + 1 .. t - T_X + T_A]`. As in
+Chi et al.'s Diffusion Policy, the chunk starts with the oldest observation step, so action
+token k and observation token k share a time and their causal attention mask means "no
+peeking at the future"; the actions executed from step t on are chunk entries
+`T_X - 1 .. T_X - 2 + n_action_steps`. With `T_X = 1` (the MLP) the chunk simply starts at t.
+
+Near the episode edges the window is padded as Chi et al. pad it: steps before the start
+repeat the first observation and action, steps after the end repeat the last action (the
+demonstrator "stays").
 
 The problem space is applied to the whole dataset in one batched call each for inputs and
 targets, so its cost is paid once per training run rather than per batch.
@@ -32,7 +38,7 @@ class WindowIndex:
 
     Attributes:
         obs: `(N, T_X)` rows of the observation history, oldest first.
-        actions: `(N, T_A)` rows of the action chunk.
+        actions: `(N, T_A)` rows of the action chunk, from step `t - T_X + 1` on.
         episode: `(N,)` episode of each sample.
         step: `(N,)` its current step `t` within the episode.
     """
@@ -78,7 +84,7 @@ def window_index(lengths: Sequence[int], history: int, chunk: int) -> WindowInde
     step = np.arange(len(episode)) - starts[episode]
     last = (lengths - 1)[episode][:, None]
     obs = starts[episode][:, None] + np.clip(step[:, None] + np.arange(1 - history, 1)[None, :], 0, last)
-    actions = starts[episode][:, None] + np.clip(step[:, None] + np.arange(chunk)[None, :], 0, last)
+    actions = starts[episode][:, None] + np.clip(step[:, None] + np.arange(1 - history, chunk + 1 - history)[None, :], 0, last)
     return WindowIndex(obs=obs, actions=actions, episode=episode, step=step)
 
 

@@ -21,8 +21,11 @@ def _check_common(cfg: "MLPConfig | DiffusionConfig") -> None:
         raise ValueError(f"history: expected >= 1, got {cfg.history}")
     if cfg.chunk < 1:
         raise ValueError(f"chunk: expected >= 1, got {cfg.chunk}")
-    if not 1 <= cfg.n_action_steps <= cfg.chunk:
-        raise ValueError(f"n_action_steps: expected 1..chunk={cfg.chunk}, got {cfg.n_action_steps}")
+    # The executed actions start at chunk index history - 1 (see pst.data.windows).
+    if not 1 <= cfg.n_action_steps <= cfg.chunk - cfg.history + 1:
+        raise ValueError(
+            f"n_action_steps: expected 1..chunk - history + 1 = {cfg.chunk - cfg.history + 1}, got {cfg.n_action_steps}"
+        )
     if cfg.lr <= 0:
         raise ValueError(f"lr: expected > 0, got {cfg.lr}")
     if cfg.weight_decay < 0:
@@ -80,9 +83,9 @@ class DiffusionConfig:
     history: int = 2
     """T_X: observation steps, each one condition token."""
     chunk: int = 16
-    """T_A,p: the predicted horizon (Meta-World: 10)."""
+    """T_A,p: the predicted horizon (Meta-World: 10), from the oldest observation step on."""
     n_action_steps: int = 8
-    """T_A,e: the first steps of the predicted chunk that are executed."""
+    """T_A,e: the steps executed, from the current step on (chunk entries T_X - 1 ...)."""
     n_layers: int = 8
     """Transformer decoder layers."""
     n_heads: int = 4

@@ -19,7 +19,8 @@ class Agent:
     """World-frame observation histories in, world-frame actions out, batched over envs.
 
     `act` runs: `space.transform_obs` -> normalise -> `policy.predict_action_chunk` ->
-    unnormalise -> `space.inverse_action`, and returns the first `n_action_steps` actions.
+    unnormalise -> `space.inverse_action`, and returns the `n_action_steps` actions from the
+    current step on (chunk entries `history - 1 ...`, see `pst.data.windows`).
 
     Attributes:
         history: T_X, observation steps `act` expects.
@@ -94,4 +95,6 @@ class Agent:
             pred = self.policy.predict_action_chunk(self.x_norm.normalize(x), generator=self._generator)
             pred = self.y_norm.unnormalize(pred)
         actions = self.space.inverse_action(obs_history, pred.double().cpu().numpy())
-        return actions[:, : self.n_action_steps]
+        # The chunk starts at the oldest observation step; execution starts at the current one.
+        start = self.history - 1
+        return actions[:, start : start + self.n_action_steps]

@@ -1,0 +1,143 @@
+"""Training speed of both policies at the paper's sizes, and the share of the problem-space
+transforms in it, in one process and run.
+
+Each policy trains through `pst.train.train` itself (the real loop: batches, optimiser, LR
+schedule, EMA) in T2 on PushT-shaped synthetic episodes (SE(2) point EE, one block, one
+goal). Steps/s comes from the median epoch between the first one and the last one, so neither
+warm-up nor the final checkpoint counts. The transforms are applied once
+per run to the whole dataset (`make_dataset`); their share is reported against one epoch of
+training on the full dataset and against the paper's whole run.
+
+The baseline, in the same process: a bare PyTorch loop (the same policy, optimiser and batch
+size on pre-normalised random tensors: forward, backward, step, nothing else), so that the
+ratio shows what the loop itself adds.
+
+Run: `python benches/bench_training.py` (defaults fit a few minutes on 2 CPU cores;
+`--dp-steps` can be raised on a GPU).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+import time
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from pst.data.episode import Episode
+from pst.data.windows import make_dataset
+from pst.policies import make_policy
+from pst.train import TrainConfig, paper_config, resolve_device, train
+from pst.transforms.observation import Observation
+from pst.transforms.problem_space import ProblemSpace
+
+
+def pusht_episodes(n: int, length: int, seed: int) -> list[Episode]:
+    """Random-walk EE, a slowly drifting block, the fixed goal; values in PushT's pixels."""
+    rng = np.random.default_rng(seed)
+    eps = []
+    for _ in range(n):
+        ee = np.zeros((length, 3))
+        ee[:, :2] = rng.uniform(50, 450, 2) + np.cumsum(rng.normal(0, 5, (length, 2)), axis=0)
+        block = np.concatenate([rng.uniform(100, 400, 2) + np.cumsum(rng.normal(0, 1, (length, 2)), 0), rng.uniform(-np.pi, np.pi, (length, 1))], -1)
+        obs = Observation(ee, block[:, None], np.broadcast_to([[256.0, 256.0]], (length, 1, 2)).copy(), np.zeros((length, 0)))
+        actions = np.roll(ee[:, :2], -1, axis=0)
+        eps.append(Episode(obs, actions, np.zeros(length), block[0].copy(), False))
+    return eps
+
+
+def space_for(history: int, chunk: int) -> ProblemSpace:
+    return ProblemSpace(
+        kind="T2", dim=2, frame="translation", action="absolute", entity_names=("block",), target_names=("goal",),
+        lam=150.0, history=history, chunk=chunk,
+    )
+
+
+def bare_steps_per_s(cfg: TrainConfig, space: ProblemSpace, steps: int, device: str) -> float:
+    """Steps/s of forward, backward and optimiser step alone, from the median step after two
+    warm-up steps (the median resists other jobs on a shared machine)."""
+    torch.manual_seed(0)
+    policy = make_policy(cfg.policy, space.input_dim, space.action_dim).to(device).train()
+    opt = policy.make_optimizer()
+    x = torch.randn(cfg.batch_size, space.input_dim, device=device)
+    y = torch.rand(cfg.batch_size, space.chunk, space.action_dim, device=device) * 2 - 1
+    times = []
+    for _ in range(steps + 2):
+        t0 = time.perf_counter()
+        loss, _ = policy({"x": x, "y": y})
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        _sync(device)
+        times.append(time.perf_counter() - t0)
+    return 1.0 / float(np.median(times[2:]))
+
+
+def _sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, device: str) -> None:
+    space = space_for(cfg.policy.history, cfg.policy.chunk)
+    bare = bare_steps_per_s(cfg, space, steps, device)
+    # The transform cost on the whole dataset, as a run pays it once.
+    transform_s = min(make_dataset(episodes, space).transform_s for _ in range(3))
+    n_full = sum(len(e) for e in episodes)
+    steps_full = math.ceil(n_full / cfg.batch_size)
+
+    # Train on a prefix of the dataset with `per_epoch` batches, so that a few short epochs
+    # cover the timed steps; the step cost does not depend on the dataset size.
+    per_epoch = max(1, min(steps_full, steps // 3))
+    epochs = math.ceil(steps / per_epoch) + 2
+    need = per_epoch * cfg.batch_size
+    subset, total = [], 0
+    for e in episodes:
+        if total >= need:
+            break
+        subset.append(e)
+        total += len(e)
+    stamps: dict[int, float] = {}
+    run = replace(cfg, epochs=epochs, checkpoint_every=10**9)
+    with tempfile.TemporaryDirectory() as out:
+        res = train(run, subset, space, out, seed=0, device=device, progress=False,
+                    on_epoch_end=lambda done, loss: stamps.setdefault(done, time.perf_counter()))
+    steps_per_epoch = math.ceil(res.n_samples / cfg.batch_size)
+    timed_steps = (epochs - 2) * steps_per_epoch
+    epoch_times = [stamps[k] - stamps[k - 1] for k in range(2, epochs)]
+    sps = steps_per_epoch / float(np.median(epoch_times))
+    epoch_s = steps_full / sps
+    run_s = epoch_s * cfg.epochs
+    n_params = sum(p.numel() for p in make_policy(cfg.policy, space.input_dim, space.action_dim).parameters())
+    print(f"{name}: {n_params:,} parameters, batch {cfg.batch_size}, {timed_steps} timed steps ({steps} bare)")
+    print(f"  pst.train.train   {sps:8.2f} steps/s   ({1e3 / sps:.1f} ms/step)")
+    print(f"  bare torch loop   {bare:8.2f} steps/s   ({1e3 / bare:.1f} ms/step); ratio train/bare {sps / bare:.3f}")
+    print(f"  full dataset      {n_full} windows = {steps_full} steps/epoch = {epoch_s:.1f} s/epoch; "
+          f"paper run {cfg.epochs} epochs = {run_s / 3600:.2f} h")
+    print(f"  transforms (T2)   {transform_s * 1e3:.1f} ms once per run = {100 * transform_s / (transform_s + epoch_s):.3f}% "
+          f"of one epoch, {100 * transform_s / (transform_s + run_s):.5f}% of the paper run")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--mlp-steps", type=int, default=90, help="MLP optimiser steps timed (batch 1024)")
+    ap.add_argument("--dp-steps", type=int, default=4, help="Diffusion Policy optimiser steps timed (batch 256)")
+    ap.add_argument("--episodes", type=int, default=200, help="synthetic demonstrations (the paper: 200)")
+    ap.add_argument("--length", type=int, default=150, help="steps per demonstration")
+    ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    ap.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    device = str(resolve_device(args.device))
+    episodes = pusht_episodes(args.episodes, args.length, seed=0)
+    print(f"device {device}, {torch.get_num_threads()} threads, torch {torch.__version__}; "
+          f"{args.episodes} episodes x {args.length} steps, PushT-shaped, T2 (lambda = 150 px)")
+    bench("MLP (5 x 512)", paper_config("mlp", "rust-pusht"), episodes, args.mlp_steps, device)
+    bench("Diffusion Policy (8 layers, width 256)", paper_config("diffusion", "rust-pusht"), episodes, args.dp_steps, device)
+
+
+if __name__ == "__main__":
+    main()
