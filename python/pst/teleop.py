@@ -1,0 +1,185 @@
+"""Human teleoperation of rust-pusht with the mouse, as the paper and Chi et al. collected PushT.
+
+A pygame window shows the env's rendering; the mouse position, mapped to world px, is the
+commanded agent position (the `absolute` action). An episode starts at the first mouse
+movement after its reset (so no idle steps are recorded while the user finds the agent) and
+ends at success, at the horizon, or with SPACE; the window then asks to keep it (K) or discard
+it (D). Q or closing the window ends the session: an episode that is running or awaiting its
+decision is discarded, and the kept ones are written to one dataset.
+
+Every input comes from an event source (a callable returning the pygame events of one frame),
+so that a test can drive a session headlessly with `SDL_VIDEODRIVER=dummy` and scripted events.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+import pygame  # noqa: E402
+
+from pst.data.dataset import write_dataset  # noqa: E402
+from pst.data.episode import Episode  # noqa: E402
+from pst.transforms.observation import Observation  # noqa: E402
+
+EventSource = Callable[[], Iterable[pygame.event.Event]]
+"""Returns the events of one frame (mouse motion, keys, window close); `pygame.event.get` live."""
+
+
+@dataclass(frozen=True)
+class TeleopConfig:
+    """A teleoperation session.
+
+    Attributes:
+        env: the task; only the point-mass PushT is driven by a mouse.
+        seed: seed of the in-distribution initial states, one drawn per episode.
+        window: side of the square window, in screen pixels (the world is scaled to fit).
+        fps: control steps per second of wall time; the env runs at 10 Hz, so 10 feels
+            like the real system; 0 runs as fast as events arrive (tests).
+    """
+
+    env: Literal["rust-pusht"] = "rust-pusht"
+    seed: int = 0
+    window: int = 750
+    fps: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.env != "rust-pusht":
+            raise ValueError(f"env: teleoperation supports 'rust-pusht' only, got {self.env!r}")
+        if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 100:
+            raise ValueError(f"window: expected an int of at least 100 screen pixels, got {self.window!r}")
+        if not (np.isfinite(self.fps) and self.fps >= 0):
+            raise ValueError(f"fps: expected a finite number >= 0, got {self.fps!r}")
+
+
+@dataclass(frozen=True)
+class TeleopResult:
+    """What a session produced: the dataset written, and how many episodes were kept of those finished."""
+
+    path: Path
+    kept: int
+    finished: int
+
+
+class _Recorder:
+    """The steps of one episode, from its reset."""
+
+    def __init__(self, init: np.ndarray, obs: np.ndarray) -> None:
+        self.init = init
+        self.obs = obs
+        self.observations: list[Observation] = []
+        self.actions: list[np.ndarray] = []
+        self.rewards: list[float] = []
+        self.success = False
+
+    def episode(self, seed: int) -> Episode:
+        return Episode(
+            obs=Observation.stack(self.observations),
+            actions=np.stack(self.actions),
+            rewards=np.asarray(self.rewards, dtype=np.float64),
+            init=self.init,
+            success=self.success,
+            meta={"start_seed": seed},
+        )
+
+
+def window_to_world(pos: tuple[float, float], window: int, world_size: float) -> np.ndarray:
+    """`(2,)` world px of a window pixel `pos`; the window shows the whole square world, y down as in the env."""
+    return np.asarray(pos, dtype=np.float64) * (world_size / window)
+
+
+def teleop(out: str | os.PathLike[str], config: TeleopConfig = TeleopConfig(), *, events: EventSource | None = None) -> TeleopResult:
+    """Run a teleoperation session until Q or window close; write the kept episodes to `out`.
+
+    `events` replaces `pygame.event.get` (a test's scripted frames); the window still opens,
+    on whatever video driver SDL has (``SDL_VIDEODRIVER=dummy`` for none).
+    """
+    import gymnasium
+
+    from pst.envs.pusht import WORLD_SIZE
+    from pst.tasks import get_task
+
+    task = get_task(config.env)
+    env = gymnasium.make("pst/RustPushT-v0", render_mode="rgb_array", horizon=task.horizon)
+    source = pygame.event.get if events is None else events
+    pygame.display.init()
+    pygame.font.init()
+    try:
+        screen = pygame.display.set_mode((config.window, config.window))
+        pygame.display.set_caption("pst teleop: mouse drives the agent; SPACE ends, K keeps, D discards, Q quits")
+        font = pygame.font.Font(None, 24)
+        clock = pygame.time.Clock()
+        seeds = np.random.SeedSequence(config.seed)
+        kept: list[Episode] = []
+        finished = 0
+
+        def start() -> tuple[_Recorder, int, np.ndarray]:
+            episode_seed = int(seeds.spawn(1)[0].generate_state(1)[0])
+            init = task.sample_initial_states("id", 1, episode_seed)[0]
+            obs, _ = env.reset(options={"block_pose": tuple(init)})
+            return _Recorder(init, obs), episode_seed, env.render()
+
+        # Frames are rendered only when the world changed: drawing one costs tens of ms.
+        recorder, episode_seed, frame = start()
+        phase: Literal["waiting", "running", "deciding"] = "waiting"
+        mouse: tuple[float, float] | None = None
+        running = True
+        while running:
+            for event in source():
+                if event.type == pygame.QUIT or (event.type == pygame.KEYDOWN and event.key == pygame.K_q):
+                    running = False
+                elif event.type == pygame.MOUSEMOTION:
+                    mouse = event.pos
+                elif event.type == pygame.KEYDOWN and phase == "running" and event.key == pygame.K_SPACE:
+                    phase = "deciding"
+                elif event.type == pygame.KEYDOWN and phase == "deciding" and event.key in (pygame.K_k, pygame.K_d):
+                    finished += 1
+                    if event.key == pygame.K_k:
+                        kept.append(recorder.episode(episode_seed))
+                    recorder, episode_seed, frame = start()
+                    phase, mouse = "waiting", None
+            if not running:
+                break
+            if phase == "waiting" and mouse is not None:
+                phase = "running"
+            if phase == "running":
+                action = window_to_world(mouse, config.window, WORLD_SIZE)
+                recorder.observations.append(task.observation(recorder.obs))
+                recorder.obs, reward, terminated, truncated, info = env.step(action)
+                recorder.actions.append(action)
+                recorder.rewards.append(float(reward))
+                recorder.success = bool(info["is_success"])
+                frame = env.render()
+                if recorder.success or terminated or truncated or len(recorder.actions) >= task.horizon:
+                    phase = "deciding"
+            _draw(screen, font, frame, phase, len(recorder.actions), len(kept), finished, recorder)
+            if config.fps > 0:
+                clock.tick(config.fps)
+    finally:
+        pygame.display.quit()
+        pygame.font.quit()
+        env.close()
+    path = write_dataset(
+        out, kept, layout=task.layout, task=task.name, params=task.params(), seed=config.seed, source="teleop"
+    )
+    return TeleopResult(path=path, kept=len(kept), finished=finished)
+
+
+def _draw(screen, font, frame: np.ndarray, phase: str, steps: int, kept: int, finished: int, recorder: _Recorder) -> None:
+    # Frames are (H, W, 3) rows-first; pygame surfaces are columns-first.
+    surface = pygame.surfarray.make_surface(np.ascontiguousarray(frame.swapaxes(0, 1)))
+    screen.blit(pygame.transform.smoothscale(surface, screen.get_size()), (0, 0))
+    status = {
+        "waiting": "move the mouse to start",
+        "running": f"step {steps}   SPACE ends the episode",
+        "deciding": f"{'SUCCESS' if recorder.success else 'ended'} after {steps} steps:  K keep   D discard",
+    }[phase]
+    for row, text in enumerate((status, f"kept {kept} of {finished}   Q quits and writes")):
+        screen.blit(font.render(text, True, (0, 0, 0), (255, 255, 255)), (8, 8 + 24 * row))
+    pygame.display.flip()
