@@ -8,6 +8,7 @@ to `SUBCOMMANDS`.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -145,3 +146,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as err:
         print(f"pst: error: {err}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # `pst info ... | head`: the reader left; say nothing more, and keep Python's exit-time
+        # flush from raising again on the closed pipe.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
