@@ -33,6 +33,12 @@ pub struct PushTBatch {
     exec: Exec,
 }
 
+/// One env's world and action with its observation and reward slots.
+type EnvSlot<'a> = (
+    (&'a mut PushTWorld, &'a [f64; 2]),
+    (&'a mut [f64; OBS_DIM], &'a mut f64),
+);
+
 enum Exec {
     Serial,
     Global,
@@ -43,13 +49,23 @@ impl PushTBatch {
     /// `num_envs` envs, each with the agent at the target and the T at the first ID pose
     /// until reset. `num_threads`: 1 steps in the calling thread; `None` uses rayon's global
     /// pool; `Some(n)` a pool of its own of `n` threads.
-    pub fn new(num_envs: usize, mode: ActionMode, num_threads: Option<usize>) -> Result<Self, SimError> {
+    pub fn new(
+        num_envs: usize,
+        mode: ActionMode,
+        num_threads: Option<usize>,
+    ) -> Result<Self, SimError> {
         if num_envs == 0 {
-            return Err(SimError::Value { name: "num_envs", reason: "must be at least 1".into() });
+            return Err(SimError::Value {
+                name: "num_envs",
+                reason: "must be at least 1".into(),
+            });
         }
         let exec = match num_threads {
             Some(0) => {
-                return Err(SimError::Value { name: "num_threads", reason: "must be at least 1".into() })
+                return Err(SimError::Value {
+                    name: "num_threads",
+                    reason: "must be at least 1".into(),
+                })
             }
             Some(1) => Exec::Serial,
             None => Exec::Global,
@@ -57,13 +73,21 @@ impl PushTBatch {
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(n)
                     .build()
-                    .map_err(|e| SimError::Value { name: "num_threads", reason: e.to_string() })?,
+                    .map_err(|e| SimError::Value {
+                        name: "num_threads",
+                        reason: e.to_string(),
+                    })?,
             ),
         };
         let start = crate::sampler::sample_poses(crate::sampler::Split::Id, 1, 0)[0];
         let state = State::at_rest(TARGET, start);
         let worlds = (0..num_envs).map(|_| PushTWorld::new(state)).collect();
-        Ok(Self { worlds, initial_distance: vec![keypoint_distance(&start); num_envs], mode, exec })
+        Ok(Self {
+            worlds,
+            initial_distance: vec![keypoint_distance(&start); num_envs],
+            mode,
+            exec,
+        })
     }
 
     pub fn num_envs(&self) -> usize {
@@ -133,14 +157,17 @@ impl PushTBatch {
         self.check_rows("actions", actions.len(), 2)?;
         self.check_rows("obs", obs.len(), OBS_DIM)?;
         self.check_rows("reward", reward.len(), 1)?;
-        if let Some(i) = actions.iter().position(|a| !a.iter().all(|v| v.is_finite())) {
+        if let Some(i) = actions
+            .iter()
+            .position(|a| !a.iter().all(|v| v.is_finite()))
+        {
             return Err(SimError::Value {
                 name: "actions",
                 reason: format!("row {i} is not finite: {:?}", actions[i]),
             });
         }
         let mode = self.mode;
-        let work = |((w, a), (o, r)): ((&mut PushTWorld, &[f64; 2]), (&mut [f64; OBS_DIM], &mut f64))| {
+        let work = |((w, a), (o, r)): EnvSlot<'_>| {
             let agent = w.state().agent;
             let command = match mode {
                 ActionMode::Absolute => *a,
@@ -152,13 +179,14 @@ impl PushTBatch {
             *r = -keypoint_distance(&w.state().block);
         };
         let worlds = &mut self.worlds;
-        let parallel = |worlds: &mut Vec<PushTWorld>, obs: &mut [[f64; OBS_DIM]], reward: &mut [f64]| {
-            worlds
-                .par_iter_mut()
-                .zip(actions.par_iter())
-                .zip(obs.par_iter_mut().zip(reward.par_iter_mut()))
-                .for_each(work)
-        };
+        let parallel =
+            |worlds: &mut Vec<PushTWorld>, obs: &mut [[f64; OBS_DIM]], reward: &mut [f64]| {
+                worlds
+                    .par_iter_mut()
+                    .zip(actions.par_iter())
+                    .zip(obs.par_iter_mut().zip(reward.par_iter_mut()))
+                    .for_each(work)
+            };
         match &self.exec {
             Exec::Serial => worlds
                 .iter_mut()
@@ -173,8 +201,18 @@ impl PushTBatch {
 
     fn check_rows(&self, name: &'static str, rows: usize, cols: usize) -> Result<(), SimError> {
         if rows != self.worlds.len() {
-            let shape = |n: usize| if cols == 1 { format!("({n},)") } else { format!("({n}, {cols})") };
-            return Err(SimError::Shape { name, expected: shape(self.worlds.len()), got: shape(rows) });
+            let shape = |n: usize| {
+                if cols == 1 {
+                    format!("({n},)")
+                } else {
+                    format!("({n}, {cols})")
+                }
+            };
+            return Err(SimError::Shape {
+                name,
+                expected: shape(self.worlds.len()),
+                got: shape(rows),
+            });
         }
         Ok(())
     }
@@ -194,11 +232,16 @@ pub fn keypoint_distance(pose: &[f64; 3]) -> f64 {
 /// start disc.
 pub fn check_pose(pose: &[f64; 3]) -> Result<(), SimError> {
     if !pose.iter().all(|v| v.is_finite()) {
-        return Err(SimError::Value { name: "block_pose", reason: format!("not finite: {pose:?}") });
+        return Err(SimError::Value {
+            name: "block_pose",
+            reason: format!("not finite: {pose:?}"),
+        });
     }
     let inside = T_OUTLINE.iter().all(|v| {
         let p = rotate([v[0] - KEYPOINT[0], v[1] - KEYPOINT[1]], pose[2]);
-        [pose[0] + p[0], pose[1] + p[1]].iter().all(|&c| (0.0..=WORLD_SIZE).contains(&c))
+        [pose[0] + p[0], pose[1] + p[1]]
+            .iter()
+            .all(|&c| (0.0..=WORLD_SIZE).contains(&c))
     });
     if !inside {
         return Err(SimError::Value {

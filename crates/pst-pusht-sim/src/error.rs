@@ -3,7 +3,11 @@
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum SimError {
     #[error("{name}: expected {expected}, got {got}")]
-    Shape { name: &'static str, expected: String, got: String },
+    Shape {
+        name: &'static str,
+        expected: String,
+        got: String,
+    },
     #[error("{name}: {reason}")]
     Value { name: &'static str, reason: String },
 }

@@ -35,11 +35,27 @@ struct Face {
 const STEM_END: f64 = 120.0 - KEYPOINT[1];
 
 const FACES: [Face; 4] = [
-    Face { u: [0.0, 1.0], lane: KEYPOINT[1] + AGENT_RADIUS, e: (-50.0, 50.0) },
-    Face { u: [0.0, -1.0], lane: STEM_END + AGENT_RADIUS, e: (-12.0, 12.0) },
+    Face {
+        u: [0.0, 1.0],
+        lane: KEYPOINT[1] + AGENT_RADIUS,
+        e: (-50.0, 50.0),
+    },
+    Face {
+        u: [0.0, -1.0],
+        lane: STEM_END + AGENT_RADIUS,
+        e: (-12.0, 12.0),
+    },
     // Stem sides: the disc sits under the bar, whose underside is 10.7 px above the keypoint.
-    Face { u: [1.0, 0.0], lane: 15.0 + AGENT_RADIUS, e: (9.0, 70.0) },
-    Face { u: [-1.0, 0.0], lane: 15.0 + AGENT_RADIUS, e: (-70.0, -9.0) },
+    Face {
+        u: [1.0, 0.0],
+        lane: 15.0 + AGENT_RADIUS,
+        e: (9.0, 70.0),
+    },
+    Face {
+        u: [-1.0, 0.0],
+        lane: 15.0 + AGENT_RADIUS,
+        e: (-70.0, -9.0),
+    },
 ];
 
 /// One episode's style, drawn from the seed.
@@ -84,7 +100,9 @@ pub struct Expert {
 
 impl Expert {
     pub fn new(num_envs: usize, seed: u64) -> Self {
-        let params = (0..num_envs as u64).map(|i| Params::draw(mix(seed ^ mix(i.wrapping_add(1))))).collect();
+        let params = (0..num_envs as u64)
+            .map(|i| Params::draw(mix(seed ^ mix(i.wrapping_add(1)))))
+            .collect();
         Self { params }
     }
 
@@ -93,18 +111,29 @@ impl Expert {
     }
 
     /// Absolute commanded positions (px) for observations `obs` (`N` rows).
-    pub fn act(&self, obs: &[[f64; OBS_DIM]], actions: &mut [[f64; 2]]) -> Result<(), crate::SimError> {
+    pub fn act(
+        &self,
+        obs: &[[f64; OBS_DIM]],
+        actions: &mut [[f64; 2]],
+    ) -> Result<(), crate::SimError> {
         for (name, rows) in [("obs", obs.len()), ("actions", actions.len())] {
             if rows != self.params.len() {
                 return Err(crate::SimError::Shape {
                     name,
-                    expected: format!("({}, {})", self.params.len(), if name == "obs" { OBS_DIM } else { 2 }),
+                    expected: format!(
+                        "({}, {})",
+                        self.params.len(),
+                        if name == "obs" { OBS_DIM } else { 2 }
+                    ),
                     got: format!("({rows}, ..)"),
                 });
             }
         }
         if let Some(i) = obs.iter().position(|o| !o.iter().all(|v| v.is_finite())) {
-            return Err(crate::SimError::Value { name: "obs", reason: format!("row {i} is not finite") });
+            return Err(crate::SimError::Value {
+                name: "obs",
+                reason: format!("row {i} is not finite"),
+            });
         }
         for ((p, o), a) in self.params.iter().zip(obs).zip(actions.iter_mut()) {
             *a = act_one(p, o);
@@ -143,11 +172,19 @@ fn act_one(p: &Params, o: &[f64; OBS_DIM]) -> [f64; 2] {
     let behind = |f: &Face| {
         let s = dot(body, f.u) + f.lane;
         let l = lateral(f);
-        s >= -p.standoff - 10.0 && s <= 2.0 && l >= f.e.0 - p.lane_tolerance && l <= f.e.1 + p.lane_tolerance
+        s >= -p.standoff - 10.0
+            && s <= 2.0
+            && l >= f.e.0 - p.lane_tolerance
+            && l <= f.e.1 + p.lane_tolerance
     };
-    let face = best(FACES.iter().filter(|f| behind(f) && dot(f.u, desired) > p.keep_cos), desired)
-        .or_else(|| best(FACES.iter(), desired))
-        .expect("four faces");
+    let face = best(
+        FACES
+            .iter()
+            .filter(|f| behind(f) && dot(f.u, desired) > p.keep_cos),
+        desired,
+    )
+    .or_else(|| best(FACES.iter(), desired))
+    .expect("four faces");
 
     let w = [-face.u[1], face.u[0]];
     let phi = cross(face.u, desired).atan2(dot(face.u, desired));
@@ -156,7 +193,10 @@ fn act_one(p: &Params, o: &[f64; OBS_DIM]) -> [f64; 2] {
     let command = if behind(face) {
         let lead = (p.lead_gain * dist).clamp(4.0, p.lead_max);
         let slide = e - lateral(face);
-        [body[0] + face.u[0] * lead + w[0] * slide, body[1] + face.u[1] * lead + w[1] * slide]
+        [
+            body[0] + face.u[0] * lead + w[0] * slide,
+            body[1] + face.u[1] * lead + w[1] * slide,
+        ]
     } else {
         let back = face.lane + p.standoff;
         let goal = [-face.u[0] * back + w[0] * e, -face.u[1] * back + w[1] * e];
@@ -165,7 +205,10 @@ fn act_one(p: &Params, o: &[f64; OBS_DIM]) -> [f64; 2] {
     let world = rotate(command, theta);
     let h = mix(p.seed ^ o.iter().fold(0u64, |acc, v| mix(acc ^ v.to_bits())));
     let jitter = |bits: u64| p.noise * ((bits >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0);
-    [key[0] + world[0] + jitter(h), key[1] + world[1] + jitter(mix(h))]
+    [
+        key[0] + world[0] + jitter(h),
+        key[1] + world[1] + jitter(mix(h)),
+    ]
 }
 
 fn best<'a>(faces: impl Iterator<Item = &'a Face>, desired: [f64; 2]) -> Option<&'a Face> {
@@ -176,10 +219,15 @@ fn best<'a>(faces: impl Iterator<Item = &'a Face>, desired: [f64; 2]) -> Option<
 /// `from` to `goal` without touching the T.
 fn navigate(p: &Params, from: [f64; 2], goal: [f64; 2]) -> [f64; 2] {
     let clearance = AGENT_RADIUS + 3.0;
-    let steps = (norm([goal[0] - from[0], goal[1] - from[1]]) / 4.0).ceil().max(1.0) as usize;
+    let steps = (norm([goal[0] - from[0], goal[1] - from[1]]) / 4.0)
+        .ceil()
+        .max(1.0) as usize;
     let clear = (0..=steps).all(|i| {
         let t = i as f64 / steps as f64;
-        let q = [from[0] + t * (goal[0] - from[0]), from[1] + t * (goal[1] - from[1])];
+        let q = [
+            from[0] + t * (goal[0] - from[0]),
+            from[1] + t * (goal[1] - from[1]),
+        ];
         distance_to_t([q[0], q[1]], [0.0, 0.0, 0.0]) > clearance
     });
     if clear {

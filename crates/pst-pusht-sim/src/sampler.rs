@@ -64,8 +64,14 @@ mod tests {
 
     #[test]
     fn same_seed_same_poses_other_seed_other_poses() {
-        assert_eq!(sample_poses(Split::Id, 10, 3), sample_poses(Split::Id, 10, 3));
-        assert_ne!(sample_poses(Split::Id, 10, 3), sample_poses(Split::Id, 10, 4));
+        assert_eq!(
+            sample_poses(Split::Id, 10, 3),
+            sample_poses(Split::Id, 10, 3)
+        );
+        assert_ne!(
+            sample_poses(Split::Id, 10, 3),
+            sample_poses(Split::Id, 10, 4)
+        );
     }
 
     #[test]
@@ -75,7 +81,10 @@ mod tests {
         let poses = sample_poses(Split::Ood, 4000, 11);
         let (o0, o1) = OOD_RADII;
         let omid = ((o0 * o0 + o1 * o1) / 2.0).sqrt();
-        let inner = poses.iter().filter(|p| (p[0] - TARGET[0]).hypot(p[1] - TARGET[1]) < omid).count();
+        let inner = poses
+            .iter()
+            .filter(|p| (p[0] - TARGET[0]).hypot(p[1] - TARGET[1]) < omid)
+            .count();
         let frac = inner as f64 / poses.len() as f64;
         assert!((frac - 0.5).abs() < 0.03, "{frac}");
     }

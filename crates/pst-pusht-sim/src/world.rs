@@ -13,8 +13,8 @@ use rapier2d::parry::shape::{Capsule, Cuboid};
 use rapier2d::prelude::*;
 
 use crate::geometry::{
-    keypoint_from_origin, origin_from_keypoint, rotate, wrap_angle, AGENT_RADIUS, DT, KP,
-    KV, SUBSTEPS, T_AREA, T_BOXES, T_MASS, T_OUTLINE, T_REACH, WORLD_SIZE,
+    keypoint_from_origin, origin_from_keypoint, rotate, wrap_angle, AGENT_RADIUS, DT, KP, KV,
+    SUBSTEPS, T_AREA, T_BOXES, T_MASS, T_OUTLINE, T_REACH, WORLD_SIZE,
 };
 
 /// Mass of the agent disc. Heavier than the T (mass 1) so that it pushes the T much as Chi et
@@ -46,7 +46,11 @@ pub struct State {
 impl State {
     /// The agent at rest at `agent`, the T at keypoint pose `block`.
     pub fn at_rest(agent: [f64; 2], block: [f64; 3]) -> Self {
-        Self { agent, agent_velocity: [0.0; 2], block: [block[0], block[1], wrap_angle(block[2])] }
+        Self {
+            agent,
+            agent_velocity: [0.0; 2],
+            block: [block[0], block[1], wrap_angle(block[2])],
+        }
     }
 }
 
@@ -86,11 +90,16 @@ impl Contacts {
                 .translation(Vector::new(x, y))
                 .friction(0.0)
                 .restitution(0.0);
-            world.colliders.insert_with_parent(wall, walls, &mut world.bodies);
+            world
+                .colliders
+                .insert_with_parent(wall, walls, &mut world.bodies);
         }
 
         let block = world.bodies.insert(
-            RigidBodyBuilder::dynamic().can_sleep(false).linear_damping(0.0).angular_damping(0.0),
+            RigidBodyBuilder::dynamic()
+                .can_sleep(false)
+                .linear_damping(0.0)
+                .angular_damping(0.0),
         );
         let density = (T_MASS / T_AREA) as f32;
         for (c, h) in T_BOXES {
@@ -100,7 +109,9 @@ impl Contacts {
                 .friction(0.0)
                 .friction_combine_rule(CoefficientCombineRule::Min)
                 .restitution(0.0);
-            world.colliders.insert_with_parent(part, block, &mut world.bodies);
+            world
+                .colliders
+                .insert_with_parent(part, block, &mut world.bodies);
         }
 
         let r = AGENT_RADIUS as f32;
@@ -117,9 +128,15 @@ impl Contacts {
             .friction(0.0)
             .friction_combine_rule(CoefficientCombineRule::Min)
             .restitution(0.0);
-        world.colliders.insert_with_parent(disc, agent, &mut world.bodies);
+        world
+            .colliders
+            .insert_with_parent(disc, agent, &mut world.bodies);
 
-        let mut contacts = Self { world, agent, block };
+        let mut contacts = Self {
+            world,
+            agent,
+            block,
+        };
         contacts.load(state);
         contacts
     }
@@ -127,18 +144,33 @@ impl Contacts {
     fn load(&mut self, state: &State) {
         let o = origin_from_keypoint([state.block[0], state.block[1]], state.block[2]);
         let block = &mut self.world.bodies[self.block];
-        block.set_position(Pose::new(Vector::new(o[0] as f32, o[1] as f32), state.block[2] as f32), true);
+        block.set_position(
+            Pose::new(Vector::new(o[0] as f32, o[1] as f32), state.block[2] as f32),
+            true,
+        );
         block.set_linvel(Vector::ZERO, true);
         block.set_angvel(0.0, true);
         let near_wall = T_OUTLINE.iter().any(|v| {
             let p = rotate(*v, state.block[2]);
-            [o[0] + p[0], o[1] + p[1]].iter().any(|&c| c < CLEARANCE || c > WORLD_SIZE - CLEARANCE)
+            [o[0] + p[0], o[1] + p[1]]
+                .iter()
+                .any(|c| !(CLEARANCE..=WORLD_SIZE - CLEARANCE).contains(c))
         });
-        block.set_additional_solver_iterations(if near_wall { PINNED_EXTRA_ITERATIONS } else { 0 });
+        block.set_additional_solver_iterations(if near_wall {
+            PINNED_EXTRA_ITERATIONS
+        } else {
+            0
+        });
         let agent = &mut self.world.bodies[self.agent];
-        agent.set_translation(Vector::new(state.agent[0] as f32, state.agent[1] as f32), true);
+        agent.set_translation(
+            Vector::new(state.agent[0] as f32, state.agent[1] as f32),
+            true,
+        );
         agent.set_linvel(
-            Vector::new(state.agent_velocity[0] as f32, state.agent_velocity[1] as f32),
+            Vector::new(
+                state.agent_velocity[0] as f32,
+                state.agent_velocity[1] as f32,
+            ),
             true,
         );
     }
@@ -167,8 +199,15 @@ pub struct PushTWorld {
 impl PushTWorld {
     /// A world in `state` (the T's angle is wrapped to (-π, π]).
     pub fn new(state: State) -> Self {
-        let state = State { block: [state.block[0], state.block[1], wrap_angle(state.block[2])], ..state };
-        Self { contacts: Contacts::new(&state), state, rapier_substeps: 0 }
+        let state = State {
+            block: [state.block[0], state.block[1], wrap_angle(state.block[2])],
+            ..state
+        };
+        Self {
+            contacts: Contacts::new(&state),
+            state,
+            rapier_substeps: 0,
+        }
     }
 
     /// Puts the world exactly in `state`; what happens next depends on `state` alone.
@@ -190,10 +229,13 @@ impl PushTWorld {
     pub fn step(&mut self, target: [f64; 2]) {
         for _ in 0..SUBSTEPS {
             let s = &mut self.state;
-            for i in 0..2 {
-                s.agent_velocity[i] += (KP * (target[i] - s.agent[i]) - KV * s.agent_velocity[i]) * DT;
+            for ((v, x), a) in s.agent_velocity.iter_mut().zip(s.agent).zip(target) {
+                *v += (KP * (a - x) - KV * *v) * DT;
             }
-            let next = [s.agent[0] + s.agent_velocity[0] * DT, s.agent[1] + s.agent_velocity[1] * DT];
+            let next = [
+                s.agent[0] + s.agent_velocity[0] * DT,
+                s.agent[1] + s.agent_velocity[1] * DT,
+            ];
             if swept_disc_is_clear(s.agent, next, &s.block) {
                 s.agent = next;
             } else {
@@ -210,7 +252,10 @@ fn swept_disc_is_clear(from: [f64; 2], to: [f64; 2], block: &[f64; 3]) -> bool {
     let lo = AGENT_RADIUS + CLEARANCE;
     let hi = WORLD_SIZE - lo;
     // The box is convex: the segment is inside when both ends are.
-    if [from, to].iter().any(|p| p.iter().any(|&c| !(lo..=hi).contains(&c))) {
+    if [from, to]
+        .iter()
+        .any(|p| p.iter().any(|&c| !(lo..=hi).contains(&c)))
+    {
         return false;
     }
     let reach = T_REACH + AGENT_RADIUS + CLEARANCE;
@@ -226,11 +271,15 @@ fn swept_disc_is_clear(from: [f64; 2], to: [f64; 2], block: &[f64; 3]) -> bool {
     T_BOXES.iter().all(|(c, h)| {
         let centre = rotate(*c, block[2]);
         let pose = Pose::new(
-            Vector::new((origin[0] + centre[0]) as f32, (origin[1] + centre[1]) as f32),
+            Vector::new(
+                (origin[0] + centre[0]) as f32,
+                (origin[1] + centre[1]) as f32,
+            ),
             block[2] as f32,
         );
         let cuboid = Cuboid::new(Vector::new(h[0] as f32, h[1] as f32));
-        let d = query::distance(&Pose::IDENTITY, &capsule, &pose, &cuboid).map_or(0.0, |d| d.distance);
+        let d =
+            query::distance(&Pose::IDENTITY, &capsule, &pose, &cuboid).map_or(0.0, |d| d.distance);
         f64::from(d) > CLEARANCE
     })
 }
@@ -239,7 +288,11 @@ fn segment_point_distance(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
     let ab = [b[0] - a[0], b[1] - a[1]];
     let ap = [p[0] - a[0], p[1] - a[1]];
     let len2 = ab[0] * ab[0] + ab[1] * ab[1];
-    let t = if len2 > 0.0 { ((ap[0] * ab[0] + ap[1] * ab[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if len2 > 0.0 {
+        ((ap[0] * ab[0] + ap[1] * ab[1]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let d = [ap[0] - t * ab[0], ap[1] - t * ab[1]];
     (d[0] * d[0] + d[1] * d[1]).sqrt()
 }

@@ -6,7 +6,9 @@ use pst_pusht_sim::{sample_poses, ActionMode, Expert, PushTBatch, Split};
 /// Final success count and the latest first-success step over `n` starts of `split`.
 fn rollout(split: Split, n: usize, seed: u64, horizon: usize) -> (usize, usize, Vec<[f64; 5]>) {
     let mut batch = PushTBatch::new(n, ActionMode::Absolute, None).unwrap();
-    batch.reset(&(0..n).collect::<Vec<_>>(), &sample_poses(split, n, seed)).unwrap();
+    batch
+        .reset(&(0..n).collect::<Vec<_>>(), &sample_poses(split, n, seed))
+        .unwrap();
     let expert = Expert::new(n, seed);
     let (mut obs, mut reward, mut actions) = (vec![[0.0; 5]; n], vec![0.0; n], vec![[0.0; 2]; n]);
     batch.observe(&mut obs).unwrap();
@@ -23,7 +25,11 @@ fn rollout(split: Split, n: usize, seed: u64, horizon: usize) -> (usize, usize, 
         }
     }
     let solved = reward.iter().filter(|r| -**r <= SUCCESS_DISTANCE).count();
-    (solved, first.iter().flatten().copied().max().unwrap_or(horizon), trace)
+    (
+        solved,
+        first.iter().flatten().copied().max().unwrap_or(horizon),
+        trace,
+    )
 }
 
 #[test]
@@ -45,9 +51,12 @@ fn expert_varies_between_seeds_and_repeats_for_one_seed() {
     let pose = sample_poses(Split::Id, 1, 3)[0];
     let run = |seed: u64| {
         let mut batch = PushTBatch::new(n, ActionMode::Absolute, Some(1)).unwrap();
-        batch.reset(&(0..n).collect::<Vec<_>>(), &vec![pose; n]).unwrap();
+        batch
+            .reset(&(0..n).collect::<Vec<_>>(), &vec![pose; n])
+            .unwrap();
         let expert = Expert::new(n, seed);
-        let (mut obs, mut reward, mut actions) = (vec![[0.0; 5]; n], vec![0.0; n], vec![[0.0; 2]; n]);
+        let (mut obs, mut reward, mut actions) =
+            (vec![[0.0; 5]; n], vec![0.0; n], vec![[0.0; 2]; n]);
         batch.observe(&mut obs).unwrap();
         for _ in 0..30 {
             expert.act(&obs, &mut actions).unwrap();

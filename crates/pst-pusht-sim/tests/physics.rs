@@ -29,7 +29,11 @@ fn push_through_the_stem_axis_translates_without_turning() {
     let b = w.state().block;
     assert!(b[1] - 750.0 > 100.0, "the T moved {} px", b[1] - 750.0);
     assert!(b[2].abs() < 1e-4, "turned by {} rad", b[2]);
-    assert!((b[0] - 750.0).abs() < 1e-2, "drifted sideways by {} px", b[0] - 750.0);
+    assert!(
+        (b[0] - 750.0).abs() < 1e-2,
+        "drifted sideways by {} px",
+        b[0] - 750.0
+    );
 }
 
 #[test]
@@ -51,7 +55,9 @@ fn walls_stop_the_agent_at_full_speed() {
     batch.reset(&[0], &[[750.0, 300.0, 0.0]]).unwrap();
     let (mut obs, mut reward) = (vec![[0.0; 5]], vec![0.0]);
     for _ in 0..10 {
-        batch.step(&[[WORLD_SIZE, 750.0]], &mut obs, &mut reward).unwrap();
+        batch
+            .step(&[[WORLD_SIZE, 750.0]], &mut obs, &mut reward)
+            .unwrap();
     }
     let mut fastest: f64 = 0.0;
     for _ in 0..30 {
@@ -68,17 +74,28 @@ fn a_t_pinned_against_a_wall_stops_the_agent() {
     // θ = π: the bar lies flat on the bottom wall (y = 1500), the stem points up.
     let key = [750.0, WORLD_SIZE - KEYPOINT[1] - 0.5];
     let stem_end = key[1] - (120.0 - KEYPOINT[1]);
-    let mut w = PushTWorld::new(State::at_rest([750.0, stem_end - 40.0], [key[0], key[1], std::f64::consts::PI]));
+    let mut w = PushTWorld::new(State::at_rest(
+        [750.0, stem_end - 40.0],
+        [key[0], key[1], std::f64::consts::PI],
+    ));
     for _ in 0..100 {
         w.step([750.0, WORLD_SIZE - AGENT_RADIUS]);
         let s = w.state();
         let gap = distance_to_t(s.agent, s.block) - AGENT_RADIUS;
         // Soft contacts under the full PD force sink by a px or two; the stem is 30 px wide.
-        assert!(gap > -2.0, "agent {:?} is {gap} px inside the T {:?}", s.agent, s.block);
+        assert!(
+            gap > -2.0,
+            "agent {:?} is {gap} px inside the T {:?}",
+            s.agent,
+            s.block
+        );
     }
     let b = w.state().block;
     assert!(w.state().agent[1] < stem_end + 3.0, "{:?}", w.state());
-    assert!(b[1] + KEYPOINT[1] <= WORLD_SIZE + 1.0, "the T went through the wall: {b:?}");
+    assert!(
+        b[1] + KEYPOINT[1] <= WORLD_SIZE + 1.0,
+        "the T went through the wall: {b:?}"
+    );
 }
 
 #[test]
@@ -102,7 +119,9 @@ fn setting_a_state_is_exact_and_forgets_the_past() {
 fn random_run(num_envs: usize, threads: Option<usize>, steps: usize) -> Vec<[f64; 5]> {
     let mut batch = PushTBatch::new(num_envs, ActionMode::Absolute, threads).unwrap();
     let poses = pst_pusht_sim::sample_poses(pst_pusht_sim::Split::Id, num_envs, 9);
-    batch.reset(&(0..num_envs).collect::<Vec<_>>(), &poses).unwrap();
+    batch
+        .reset(&(0..num_envs).collect::<Vec<_>>(), &poses)
+        .unwrap();
     let mut rngs: Vec<SplitMix64> = (0..num_envs as u64).map(SplitMix64::new).collect();
     let mut obs = vec![[0.0; 5]; num_envs];
     let mut reward = vec![0.0; num_envs];
@@ -112,7 +131,10 @@ fn random_run(num_envs: usize, threads: Option<usize>, steps: usize) -> Vec<[f64
         let actions: Vec<[f64; 2]> = (0..num_envs)
             .map(|i| {
                 let (s, rng) = (batch.state(i), &mut rngs[i]);
-                [s.block[0] + rng.range(-150.0, 150.0), s.block[1] + rng.range(-150.0, 150.0)]
+                [
+                    s.block[0] + rng.range(-150.0, 150.0),
+                    s.block[1] + rng.range(-150.0, 150.0),
+                ]
             })
             .collect();
         batch.step(&actions, &mut obs, &mut reward).unwrap();
@@ -140,13 +162,17 @@ fn check_random_actions(steps_per_env: usize) {
     let mut obs = vec![[0.0; 5]; n];
     let mut reward = vec![0.0; n];
     for _ in 0..steps_per_env {
-        let actions: Vec<[f64; 2]> =
-            (0..n).map(|_| [rng.range(-400.0, 400.0), rng.range(-400.0, 400.0)]).collect();
+        let actions: Vec<[f64; 2]> = (0..n)
+            .map(|_| [rng.range(-400.0, 400.0), rng.range(-400.0, 400.0)])
+            .collect();
         batch.step(&actions, &mut obs, &mut reward).unwrap();
         for o in &obs {
             assert!(o.iter().all(|v| v.is_finite()), "{o:?}");
             for c in [o[0], o[1]] {
-                assert!((AGENT_RADIUS - 1.0..=WORLD_SIZE - AGENT_RADIUS + 1.0).contains(&c), "agent {o:?}");
+                assert!(
+                    (AGENT_RADIUS - 1.0..=WORLD_SIZE - AGENT_RADIUS + 1.0).contains(&c),
+                    "agent {o:?}"
+                );
             }
             for c in [o[2], o[3]] {
                 assert!((0.0..=WORLD_SIZE).contains(&c), "T {o:?}");
@@ -170,15 +196,53 @@ fn a_million_random_actions_never_give_nan_nor_leave_the_world() {
 fn bad_input_is_refused_by_name() {
     let mut batch = PushTBatch::new(2, ActionMode::Absolute, Some(1)).unwrap();
     let (mut obs, mut reward) = (vec![[0.0; 5]; 2], vec![0.0; 2]);
-    let err = batch.step(&[[1.0, f64::NAN], [0.0, 0.0]], &mut obs, &mut reward).unwrap_err();
-    assert!(matches!(err, SimError::Value { name: "actions", .. }));
-    let err = batch.step(&[[1.0, 1.0]], &mut obs, &mut reward).unwrap_err();
-    assert!(matches!(err, SimError::Shape { name: "actions", .. }), "{err}");
-    for pose in [[750.0, 750.0, 0.0], [20.0, 750.0, 0.0], [f64::INFINITY, 700.0, 0.0]] {
+    let err = batch
+        .step(&[[1.0, f64::NAN], [0.0, 0.0]], &mut obs, &mut reward)
+        .unwrap_err();
+    assert!(matches!(
+        err,
+        SimError::Value {
+            name: "actions",
+            ..
+        }
+    ));
+    let err = batch
+        .step(&[[1.0, 1.0]], &mut obs, &mut reward)
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            SimError::Shape {
+                name: "actions",
+                ..
+            }
+        ),
+        "{err}"
+    );
+    for pose in [
+        [750.0, 750.0, 0.0],
+        [20.0, 750.0, 0.0],
+        [f64::INFINITY, 700.0, 0.0],
+    ] {
         let err = batch.reset(&[0], &[pose]).unwrap_err();
-        assert!(matches!(err, SimError::Value { name: "block_pose", .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                SimError::Value {
+                    name: "block_pose",
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
-    assert!(matches!(batch.reset(&[5], &[[900.0, 900.0, 0.0]]), Err(SimError::Value { name: "indices", .. })));
+    assert!(matches!(
+        batch.reset(&[5], &[[900.0, 900.0, 0.0]]),
+        Err(SimError::Value {
+            name: "indices",
+            ..
+        })
+    ));
 }
 
 #[test]
@@ -188,6 +252,10 @@ fn commands_outside_the_walls_are_clamped() {
     for _ in 0..100 {
         batch.step(&[[1e9, -1e9]], &mut obs, &mut reward).unwrap();
     }
-    assert!((obs[0][0] - (WORLD_SIZE - AGENT_RADIUS)).abs() < 0.5, "{:?}", obs[0]);
+    assert!(
+        (obs[0][0] - (WORLD_SIZE - AGENT_RADIUS)).abs() < 0.5,
+        "{:?}",
+        obs[0]
+    );
     assert!((obs[0][1] - AGENT_RADIUS).abs() < 0.5, "{:?}", obs[0]);
 }

@@ -3,31 +3,47 @@
 //! Arrays are C-contiguous float64 (the Python wrappers in `pst.envs.pusht` make them so);
 //! `step` and `observe` write into buffers the caller owns, so a step allocates nothing.
 
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2};
+use numpy::{
+    IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2,
+};
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
+use pst_pusht_sim::{self as sim, ActionMode, SimError, Split, OBS_DIM};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pst_pusht_sim::{self as sim, ActionMode, SimError, Split, OBS_DIM};
 
 use crate::gate::gate;
 
-fn rows<'a, const D: usize>(name: &str, data: &'a [f64], shape: &[usize]) -> PyResult<&'a [[f64; D]]> {
+fn rows<'a, const D: usize>(
+    name: &str,
+    data: &'a [f64],
+    shape: &[usize],
+) -> PyResult<&'a [[f64; D]]> {
     let (rows, rest) = data.as_chunks::<D>();
     if shape.len() != 2 || shape[1] != D || !rest.is_empty() {
-        return Err(PyValueError::new_err(format!("{name}: expected shape (N, {D}), got {shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape (N, {D}), got {shape:?}"
+        )));
     }
     Ok(rows)
 }
 
-fn rows_mut<'a, const D: usize>(name: &str, data: &'a mut [f64], shape: &[usize]) -> PyResult<&'a mut [[f64; D]]> {
+fn rows_mut<'a, const D: usize>(
+    name: &str,
+    data: &'a mut [f64],
+    shape: &[usize],
+) -> PyResult<&'a mut [[f64; D]]> {
     if shape.len() != 2 || shape[1] != D {
-        return Err(PyValueError::new_err(format!("{name}: expected shape (N, {D}), got {shape:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape (N, {D}), got {shape:?}"
+        )));
     }
     Ok(data.as_chunks_mut::<D>().0)
 }
 
 fn contiguous<T>(name: &str, slice: Result<T, numpy::AsSliceError>) -> PyResult<T> {
-    slice.map_err(|_| PyValueError::new_err(format!("{name}: expected a C-contiguous float64 array")))
+    slice.map_err(|_| {
+        PyValueError::new_err(format!("{name}: expected a C-contiguous float64 array"))
+    })
 }
 
 /// N PushT envs stepped together in Rust (rayon over envs, GIL released).
@@ -50,7 +66,8 @@ impl PyPushTBatch {
                 )))
             }
         };
-        let inner = sim::PushTBatch::new(num_envs, mode, num_threads).map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let inner = sim::PushTBatch::new(num_envs, mode, num_threads)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
         Ok(Self { inner })
     }
 
@@ -60,10 +77,18 @@ impl PyPushTBatch {
     }
 
     /// Resets envs `indices (M,)` to the T at keypoint poses `poses (M, 3)`, agent at the target.
-    fn reset(&mut self, py: Python<'_>, indices: PyReadonlyArray1<'_, i64>, poses: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+    fn reset(
+        &mut self,
+        py: Python<'_>,
+        indices: PyReadonlyArray1<'_, i64>,
+        poses: PyReadonlyArray2<'_, f64>,
+    ) -> PyResult<()> {
         let idx: Vec<usize> = contiguous("indices", indices.as_slice())?
             .iter()
-            .map(|&i| usize::try_from(i).map_err(|_| PyValueError::new_err(format!("indices: {i} is negative"))))
+            .map(|&i| {
+                usize::try_from(i)
+                    .map_err(|_| PyValueError::new_err(format!("indices: {i} is negative")))
+            })
             .collect::<PyResult<_>>()?;
         let shape = poses.shape().to_vec();
         let poses = rows::<3>("poses", contiguous("poses", poses.as_slice())?, &shape)?;
@@ -80,9 +105,17 @@ impl PyPushTBatch {
         mut reward_out: PyReadwriteArray1<'_, f64>,
     ) -> PyResult<()> {
         let a_shape = actions.shape().to_vec();
-        let actions = rows::<2>("actions", contiguous("actions", actions.as_slice())?, &a_shape)?;
+        let actions = rows::<2>(
+            "actions",
+            contiguous("actions", actions.as_slice())?,
+            &a_shape,
+        )?;
         let o_shape = obs_out.shape().to_vec();
-        let obs = rows_mut::<OBS_DIM>("obs_out", contiguous("obs_out", obs_out.as_slice_mut())?, &o_shape)?;
+        let obs = rows_mut::<OBS_DIM>(
+            "obs_out",
+            contiguous("obs_out", obs_out.as_slice_mut())?,
+            &o_shape,
+        )?;
         let reward = contiguous("reward_out", reward_out.as_slice_mut())?;
         let inner = &mut self.inner;
         gate(py, || inner.step(actions, obs, reward))
@@ -91,7 +124,11 @@ impl PyPushTBatch {
     /// Writes every env's observation into `obs_out (N, 5)`.
     fn observe(&self, py: Python<'_>, mut obs_out: PyReadwriteArray2<'_, f64>) -> PyResult<()> {
         let o_shape = obs_out.shape().to_vec();
-        let obs = rows_mut::<OBS_DIM>("obs_out", contiguous("obs_out", obs_out.as_slice_mut())?, &o_shape)?;
+        let obs = rows_mut::<OBS_DIM>(
+            "obs_out",
+            contiguous("obs_out", obs_out.as_slice_mut())?,
+            &o_shape,
+        )?;
         let inner = &self.inner;
         gate(py, || inner.observe(obs))
     }
@@ -115,7 +152,9 @@ impl PyPushTExpert {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs: must be at least 1"));
         }
-        Ok(Self { inner: sim::Expert::new(num_envs, seed) })
+        Ok(Self {
+            inner: sim::Expert::new(num_envs, seed),
+        })
     }
 
     #[getter]
@@ -123,7 +162,11 @@ impl PyPushTExpert {
         self.inner.num_envs()
     }
 
-    fn act<'py>(&self, py: Python<'py>, obs: PyReadonlyArray2<'py, f64>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn act<'py>(
+        &self,
+        py: Python<'py>,
+        obs: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         let shape = obs.shape().to_vec();
         let obs = rows::<OBS_DIM>("obs", contiguous("obs", obs.as_slice())?, &shape)?;
         let inner = &self.inner;
@@ -133,21 +176,30 @@ impl PyPushTExpert {
         })?;
         let flat: Vec<f64> = actions.into_iter().flatten().collect();
         let n = flat.len() / 2;
-        Ok(flat.into_pyarray(py).reshape([n, 2])?)
+        flat.into_pyarray(py).reshape([n, 2])
     }
 }
 
 /// `(n, 3)` keypoint poses of `split` (`"id"` or `"ood"`), reproducible from `seed`.
 #[pyfunction]
-fn pusht_sample_poses<'py>(py: Python<'py>, split: &str, n: usize, seed: u64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+fn pusht_sample_poses<'py>(
+    py: Python<'py>,
+    split: &str,
+    n: usize,
+    seed: u64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
     let split = match split {
         "id" => Split::Id,
         "ood" => Split::Ood,
-        other => return Err(PyValueError::new_err(format!("split: expected 'id' or 'ood', got {other:?}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "split: expected 'id' or 'ood', got {other:?}"
+            )))
+        }
     };
     let poses = gate(py, || Ok::<_, SimError>(sim::sample_poses(split, n, seed)))?;
     let flat: Vec<f64> = poses.into_iter().flatten().collect();
-    Ok(flat.into_pyarray(py).reshape([n, 3])?)
+    flat.into_pyarray(py).reshape([n, 3])
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
