@@ -181,15 +181,10 @@ fn check_random_actions(steps_per_env: usize) {
     }
 }
 
+/// ~4 s in release mode.
 #[test]
-fn random_actions_never_give_nan_nor_leave_the_world() {
-    check_random_actions(6_250); // 100,000 env steps
-}
-
-#[test]
-#[ignore = "a million env steps: run with --ignored"]
 fn a_million_random_actions_never_give_nan_nor_leave_the_world() {
-    check_random_actions(62_500);
+    check_random_actions(62_500); // 16 envs
 }
 
 #[test]
