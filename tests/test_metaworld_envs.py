@@ -178,11 +178,24 @@ def test_orientation_term_ignores_yaw_and_quaternion_sign(asm):
         assert _tilted(asm, yaw, tilt, sign)[0] == pytest.approx(ours)
 
 
-def test_assembly_rejects_poses_overlapping_the_peg(asm):
+def test_assembly_refuses_unfair_starts(asm):
     ring_on_peg = (assembly.PEG_TOP[0], assembly.PEG_TOP[1] - assembly.HANDLE_TO_RING, 0.0)
     assert not assembly.clear_of_peg(np.array(ring_on_peg))
     with pytest.raises(ValueError, match="overlap the peg"):
         asm.reset(options={"object_pose": ring_on_peg})
+    # The ring 13 cm in front of a handle at the OOD front edge hangs over the table's edge.
+    with pytest.raises(ValueError, match="table's edge"):
+        asm.reset(options={"object_pose": (-0.465, 0.38, math.pi)})
+    # The OOD back corners are beyond reach: the hand stops ~7 cm above the table there.
+    with pytest.raises(ValueError, match="reach"):
+        asm.reset(options={"object_pose": (-0.465, 0.72, 0.0)})
+    assert assembly.valid_start(np.array([(-0.465, 0.72, 4.0), (0.0, 0.5, 1.0)])).all()
+
+
+def test_pickplace_refuses_the_back_corners_beyond_reach(pp):
+    with pytest.raises(ValueError, match="reach"):
+        pp.reset(options={"object_pose": (-0.465, 0.70)})
+    assert pickplace.within_reach(np.array([(0.465, 0.70), (-0.455, 0.70), (-0.465, 0.69)])).all()
 
 
 # ---- resets, seeding, conventions, bad input ------------------------------------------------

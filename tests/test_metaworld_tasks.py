@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv, assembly
+from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv, assembly, pickplace
 from pst.envs.metaworld.experts import assembly_expert, pickplace_expert
 from pst.eval.parallel import ProcessBatchEnv
 from pst.tasks import get_task
@@ -32,14 +32,12 @@ def test_start_sets_are_seeded_and_in_their_regions(name):
     assert np.all((ood[:, :2] >= task.ood_low) & (ood[:, :2] <= task.ood_high))
     np.testing.assert_array_equal(task.ood_distance(ids), 0.0)
     assert np.all(task.ood_distance(ood) > 0.0)
+    both = np.concatenate((ids, ood))
     if name == "metaworld-assembly":
-        both = np.concatenate((ids, ood))
         assert np.all((both[:, 2] >= 0.0) & (both[:, 2] < 2 * math.pi))
-        assert assembly.clear_of_peg(both).all()
-    # The OOD rectangle's corners are covered (nothing is excluded for reach).
-    for corner in ((0, 0), (0, 1), (1, 0), (1, 1)):
-        target = np.array([(task.ood_low, task.ood_high)[c][i] for i, c in enumerate(corner)])
-        assert np.min(np.linalg.norm(ood[:, :2] - target, axis=1)) < 0.08
+        assert assembly.valid_start(both).all()
+    else:
+        assert pickplace.within_reach(both).all()
 
 
 @pytest.mark.parametrize("name", TASKS)

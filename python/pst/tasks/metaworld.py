@@ -3,9 +3,9 @@
 Lengths are metres, angles radians. Initial states are the object poses the envs' reset option
 takes: PickPlace `(x, y)` the cube's centre, Assembly `(x, y, yaw)` the handle's centre and the
 tool's yaw (see pst.envs.metaworld). ID starts are uniform in the ID rectangle (Assembly: yaw
-uniform in [0, 2π)), OOD starts uniform in the OOD rectangle minus the ID one; Assembly starts
-whose ring or shaft would overlap the peg are redrawn. Every start of both rectangles is within
-the arm's reach (measured with the experts, docs/METAWORLD.md), so none is excluded for reach.
+uniform in [0, 2π)), OOD starts uniform in the OOD rectangle minus the ID one. Starts the env
+refuses are redrawn: beyond the arm's reach (the OOD rectangles' back corners), and for Assembly
+the tool overlapping the peg or the ring over the table's front edge (docs/METAWORLD.md).
 
 `ood_distance` is the largest normalised outward excess over the four sides of the ID
 rectangle: for a start below the ID rectangle's low x edge it is
@@ -54,8 +54,9 @@ class _MetaWorldTask(Task):
     def _expert(self):
         """The batched scripted expert: `Observation (N, ...)` -> actions `(N, D_a)`."""
 
+    @abc.abstractmethod
     def _feasible(self, inits: np.ndarray) -> np.ndarray:
-        return np.ones(len(inits), dtype=bool)
+        """`(n,)` whether each start may be used (reach, and for Assembly the peg and table edge)."""
 
     def _check_inits(self, inits: np.ndarray) -> np.ndarray:
         d = len(self.layout.init)
@@ -224,6 +225,9 @@ class PickPlaceTask(_MetaWorldTask):
     def params(self) -> dict:
         return {**super().params(), "goal": self._mod.GOAL.tolist(), "success_distance": self._mod.SUCCESS_RADIUS}
 
+    def _feasible(self, inits: np.ndarray) -> np.ndarray:
+        return self._mod.within_reach(inits)
+
     def _env_cls(self):
         return self._mod.MetaWorldPickPlaceEnv
 
@@ -264,7 +268,7 @@ class AssemblyTask(_MetaWorldTask):
         return {**super().params(), "peg_top": self._mod.PEG_TOP.tolist(), "yaw_rate": self._mod.YAW_RATE}
 
     def _feasible(self, inits: np.ndarray) -> np.ndarray:
-        return self._mod.clear_of_peg(inits)
+        return self._mod.valid_start(inits)
 
     def _env_cls(self):
         return self._mod.MetaWorldAssemblyEnv

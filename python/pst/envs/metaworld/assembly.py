@@ -45,6 +45,7 @@ from metaworld.envs.sawyer_assembly_peg_v3 import SawyerNutAssemblyEnvV3
 from pst.envs.metaworld.common import (
     HAND_QUAT_DEFAULT,
     OBJ_QPOS,
+    REACH_RADIUS,
     MetaWorldEnv,
     canonical_quat,
     observation_space,
@@ -79,6 +80,12 @@ PEG_CLEARANCE = 0.1
 rule for its own starts); closer, the ring would overlap the peg."""
 HANDLE_CLEARANCE = 0.05
 """Least distance in metres from the peg axis to the handle and shaft at the start."""
+RING_MIN_Y = 0.27
+"""Least y in metres of the ring's centre at the start: the table's front edge is at y = 0.2
+and the ring's outer radius ~0.07 m; nearer the edge the ring overhangs it and the tool tips
+out of the grasp."""
+GRASP_OFFSET = 0.02
+"""Distance in metres from the handle's centre, towards the ring, at which the gripper grasps."""
 
 
 def ring_position(pose: np.ndarray) -> np.ndarray:
@@ -103,13 +110,23 @@ def clear_of_peg(pose: np.ndarray) -> np.ndarray:
     )
 
 
+def valid_start(pose: np.ndarray) -> np.ndarray:
+    """`(...)` whether tool poses `(..., 3)` make a fair start: clear of the peg
+    (`clear_of_peg`), the ring on the table (`RING_MIN_Y`) and the grasp point within reach
+    (`REACH_RADIUS` of the arm's base)."""
+    pose = np.asarray(pose, dtype=np.float64)
+    psi = pose[..., 2]
+    grasp = (pose[..., 0] - GRASP_OFFSET * np.sin(psi), pose[..., 1] + GRASP_OFFSET * np.cos(psi))
+    return clear_of_peg(pose) & (ring_position(pose)[..., 1] >= RING_MIN_Y) & (np.hypot(*grasp) <= REACH_RADIUS)
+
+
 class MetaWorldAssemblyEnv(MetaWorldEnv):
     """Pick the tool up by its handle and drop the ring over the peg;
     `reset(options={"object_pose": (x, y, yaw)})` places the tool exactly (handle centre `x, y`
-    in the OOD rectangle, any yaw, ring clear of the peg).
+    in the OOD rectangle, any yaw, a `valid_start`).
 
     A reset without a pose draws the handle uniformly from the ID rectangle and the yaw
-    uniformly from [0, 2π) with `np_random`, redrawing poses that would overlap the peg.
+    uniformly from [0, 2π) with `np_random`, redrawing poses that are no `valid_start`.
     """
 
     pose_dim = 3
@@ -141,11 +158,15 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
             )
         if not clear_of_peg(pose):
             raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} would overlap the peg")
+        if ring_position(pose)[1] < RING_MIN_Y:
+            raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} puts the ring over the table's edge")
+        if not valid_start(pose):
+            raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} puts the handle beyond the arm's reach")
 
     def _sample_pose(self, rng: np.random.Generator) -> np.ndarray:
         while True:
             pose = np.r_[rng.uniform(ID_LOW, ID_HIGH), rng.uniform(0.0, 2.0 * math.pi)]
-            if clear_of_peg(pose):
+            if valid_start(pose):
                 return pose
 
     def _place(self, pose: np.ndarray) -> None:

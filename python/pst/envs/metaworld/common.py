@@ -35,6 +35,12 @@ OBJ_QPOS = slice(9, 16)
 """The object's free joint in `qpos`: position (3) and quaternion `w, x, y, z` (4)."""
 OBJ_QVEL = slice(9, 15)
 
+REACH_RADIUS = 0.84
+"""Largest distance in metres, in the table plane, from the arm's base (the world origin) to
+a grasp point the gripper can get low enough at: beyond it the hand stops 6-8 cm above the
+table and grasps too high (measured with both experts at the OOD rectangles' back corners,
+docs/METAWORLD.md). Starts whose grasp point lies farther are refused and never sampled."""
+
 POSITION_BOUND = 5.0
 """Bound in metres of every position in the observation space (the table is ~1 m wide; the
 bound only has to hold objects that fall off it)."""

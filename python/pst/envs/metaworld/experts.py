@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from pst.envs.metaworld.assembly import ALPHA_LIMIT, HANDLE_TO_RING
+from pst.envs.metaworld.assembly import ALPHA_LIMIT, GRASP_OFFSET, HANDLE_TO_RING
 from pst.envs.metaworld.common import yaw_of_quat
 from pst.transforms.observation import Observation
 
@@ -80,7 +80,7 @@ def assembly_expert(obs: Observation) -> np.ndarray:
     psi = yaw_of_quat(q_tool)
     towards_handle = np.stack((np.sin(psi), -np.cos(psi), np.zeros_like(psi)), axis=1)
     ring = handle + _rotate(q_tool, np.array([0.0, HANDLE_TO_RING, 0.0]))
-    grasp = handle - 0.02 * towards_handle
+    grasp = handle - GRASP_OFFSET * towards_handle
 
     turn = psi - 0.5 * math.pi - alpha
     alpha_cmd = np.clip(alpha + turn - math.pi * np.round(turn / math.pi), -ALPHA_LIMIT, ALPHA_LIMIT)

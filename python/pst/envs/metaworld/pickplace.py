@@ -28,7 +28,14 @@ import numpy as np
 from gymnasium import spaces
 from metaworld.envs.sawyer_pick_place_v3 import SawyerPickPlaceEnvV3
 
-from pst.envs.metaworld.common import HAND_QUAT_DEFAULT, OBJ_QPOS, MetaWorldEnv, canonical_quat, observation_space
+from pst.envs.metaworld.common import (
+    HAND_QUAT_DEFAULT,
+    OBJ_QPOS,
+    REACH_RADIUS,
+    MetaWorldEnv,
+    canonical_quat,
+    observation_space,
+)
 
 GOAL = np.array([0.1, 0.8, 0.2])
 """The fixed goal in metres (Meta-World's default `goal`)."""
@@ -42,9 +49,17 @@ HORIZON = 200
 ID_LOW, ID_HIGH = np.array([-0.15, 0.48]), np.array([0.15, 0.62])
 """The in-distribution rectangle of cube positions `x, y` in metres (the paper's)."""
 OOD_LOW, OOD_HIGH = np.array([-0.465, 0.40]), np.array([0.465, 0.70])
-"""The OOD rectangle (the ID one excluded from it); every start in it is reachable."""
+"""The OOD rectangle (the ID one excluded from it), less its two back corners beyond reach
+(`within_reach`)."""
 HAND_LOW, HAND_HIGH = np.array([-0.5, 0.40, 0.05]), np.array([0.5, 1.0, 0.5])
 """Limits of the mocap target in metres: Meta-World's; they already cover the OOD rectangle."""
+
+
+def within_reach(pose: np.ndarray) -> np.ndarray:
+    """`(...)` whether cube positions `(..., 2)` can be grasped: the expert's grasp point, 5 mm
+    towards -x of the centre, within `REACH_RADIUS` of the arm's base."""
+    pose = np.asarray(pose, dtype=np.float64)
+    return np.hypot(pose[..., 0] - 0.005, pose[..., 1]) <= REACH_RADIUS
 
 
 class _CubePickPlaceSim(SawyerPickPlaceEnvV3):
@@ -63,7 +78,8 @@ class _CubePickPlaceSim(SawyerPickPlaceEnvV3):
 
 class MetaWorldPickPlaceEnv(MetaWorldEnv):
     """Pick the cube up and hold it at the fixed goal; `reset(options={"object_pose": (x, y)})`
-    puts the cube at `x, y` metres (within the OOD rectangle, which contains the ID one).
+    puts the cube at `x, y` metres (within the OOD rectangle, which contains the ID one, and
+    within reach).
 
     A reset without a pose draws the cube uniformly from the ID rectangle with `np_random`.
     """
@@ -90,6 +106,8 @@ class MetaWorldPickPlaceEnv(MetaWorldEnv):
                 f"options['object_pose']: cube position {pose.tolist()} outside x in "
                 f"[{OOD_LOW[0]}, {OOD_HIGH[0]}], y in [{OOD_LOW[1]}, {OOD_HIGH[1]}] m"
             )
+        if not within_reach(pose):
+            raise ValueError(f"options['object_pose']: cube position {pose.tolist()} is beyond the arm's reach")
 
     def _sample_pose(self, rng: np.random.Generator) -> np.ndarray:
         return rng.uniform(ID_LOW, ID_HIGH)
