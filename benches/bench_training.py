@@ -4,7 +4,9 @@ transforms in it, in one process and run.
 Each policy trains through `pst.train.train` itself (the real loop: batches, optimiser, LR
 schedule, EMA) in T2 on PushT-shaped synthetic episodes (SE(2) point EE, one block, one
 goal). Steps/s comes from the median epoch between the first one and the last one, so neither
-warm-up nor the final checkpoint counts. The transforms are applied once
+warm-up nor the final checkpoint counts. CPU time (all threads of this process) is printed
+next to wall time: on a machine shared with other jobs, wall time swings with their load,
+CPU time per step much less, so the train/bare ratio is taken on CPU time. The transforms are applied once
 per run to the whole dataset (`make_dataset`); their share is reported against one epoch of
 training on the full dataset and against the paper's whole run.
 
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import tempfile
 import time
 from dataclasses import replace
@@ -56,9 +59,14 @@ def space_for(history: int, chunk: int) -> ProblemSpace:
     )
 
 
-def bare_steps_per_s(cfg: TrainConfig, space: ProblemSpace, steps: int, device: str) -> float:
-    """Steps/s of forward, backward and optimiser step alone, from the median step after two
-    warm-up steps (the median resists other jobs on a shared machine)."""
+def now() -> tuple[float, float]:
+    """Wall time and this process's CPU time (all threads), in seconds."""
+    return time.perf_counter(), time.process_time()
+
+
+def bare_step_s(cfg: TrainConfig, space: ProblemSpace, steps: int, device: str) -> tuple[float, float]:
+    """Median wall and CPU seconds of one forward, backward and optimiser step alone, after
+    two warm-up steps."""
     torch.manual_seed(0)
     policy = make_policy(cfg.policy, space.input_dim, space.action_dim).to(device).train()
     opt = policy.make_optimizer()
@@ -66,14 +74,16 @@ def bare_steps_per_s(cfg: TrainConfig, space: ProblemSpace, steps: int, device: 
     y = torch.rand(cfg.batch_size, space.chunk, space.action_dim, device=device) * 2 - 1
     times = []
     for _ in range(steps + 2):
-        t0 = time.perf_counter()
+        t0 = now()
         loss, _ = policy({"x": x, "y": y})
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         _sync(device)
-        times.append(time.perf_counter() - t0)
-    return 1.0 / float(np.median(times[2:]))
+        t1 = now()
+        times.append((t1[0] - t0[0], t1[1] - t0[1]))
+    wall, cpu = np.median(np.array(times[2:]), axis=0)
+    return float(wall), float(cpu)
 
 
 def _sync(device: str) -> None:
@@ -83,7 +93,7 @@ def _sync(device: str) -> None:
 
 def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, device: str) -> None:
     space = space_for(cfg.policy.history, cfg.policy.chunk)
-    bare = bare_steps_per_s(cfg, space, steps, device)
+    bare_wall, bare_cpu = bare_step_s(cfg, space, steps, device)
     # The transform cost on the whole dataset, as a run pays it once.
     transform_s = min(make_dataset(episodes, space).transform_s for _ in range(3))
     n_full = sum(len(e) for e in episodes)
@@ -100,21 +110,23 @@ def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, devi
             break
         subset.append(e)
         total += len(e)
-    stamps: dict[int, float] = {}
+    stamps: dict[int, tuple[float, float]] = {}
     run = replace(cfg, epochs=epochs, checkpoint_every=10**9)
     with tempfile.TemporaryDirectory() as out:
         res = train(run, subset, space, out, seed=0, device=device, progress=False,
-                    on_epoch_end=lambda done, loss: stamps.setdefault(done, time.perf_counter()))
+                    on_epoch_end=lambda done, loss: stamps.setdefault(done, now()))
     steps_per_epoch = math.ceil(res.n_samples / cfg.batch_size)
     timed_steps = (epochs - 2) * steps_per_epoch
-    epoch_times = [stamps[k] - stamps[k - 1] for k in range(2, epochs)]
-    sps = steps_per_epoch / float(np.median(epoch_times))
+    epoch_times = np.array([np.subtract(stamps[k], stamps[k - 1]) for k in range(2, epochs)])
+    wall, cpu = np.median(epoch_times, axis=0) / steps_per_epoch
+    sps = 1.0 / wall
     epoch_s = steps_full / sps
     run_s = epoch_s * cfg.epochs
     n_params = sum(p.numel() for p in make_policy(cfg.policy, space.input_dim, space.action_dim).parameters())
     print(f"{name}: {n_params:,} parameters, batch {cfg.batch_size}, {timed_steps} timed steps ({steps} bare)")
-    print(f"  pst.train.train   {sps:8.2f} steps/s   ({1e3 / sps:.1f} ms/step)")
-    print(f"  bare torch loop   {bare:8.2f} steps/s   ({1e3 / bare:.1f} ms/step); ratio train/bare {sps / bare:.3f}")
+    print(f"  pst.train.train   {sps:8.2f} steps/s   wall {1e3 * wall:8.1f} ms/step   CPU {1e3 * cpu:8.1f} ms/step")
+    print(f"  bare torch loop   {1 / bare_wall:8.2f} steps/s   wall {1e3 * bare_wall:8.1f} ms/step   CPU {1e3 * bare_cpu:8.1f} ms/step")
+    print(f"  ratio train/bare  CPU time per step {cpu / bare_cpu:.3f} (wall {wall / bare_wall:.3f})")
     print(f"  full dataset      {n_full} windows = {steps_full} steps/epoch = {epoch_s:.1f} s/epoch; "
           f"paper run {cfg.epochs} epochs = {run_s / 3600:.2f} h")
     print(f"  transforms (T2)   {transform_s * 1e3:.1f} ms once per run = {100 * transform_s / (transform_s + epoch_s):.3f}% "
@@ -123,8 +135,8 @@ def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, devi
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--mlp-steps", type=int, default=90, help="MLP optimiser steps timed (batch 1024)")
-    ap.add_argument("--dp-steps", type=int, default=4, help="Diffusion Policy optimiser steps timed (batch 256)")
+    ap.add_argument("--mlp-steps", type=int, default=45, help="MLP optimiser steps timed (batch 1024)")
+    ap.add_argument("--dp-steps", type=int, default=3, help="Diffusion Policy optimiser steps timed (batch 256)")
     ap.add_argument("--episodes", type=int, default=200, help="synthetic demonstrations (the paper: 200)")
     ap.add_argument("--length", type=int, default=150, help="steps per demonstration")
     ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
@@ -134,9 +146,11 @@ def main() -> None:
     device = str(resolve_device(args.device))
     episodes = pusht_episodes(args.episodes, args.length, seed=0)
     print(f"device {device}, {torch.get_num_threads()} threads, torch {torch.__version__}; "
-          f"{args.episodes} episodes x {args.length} steps, PushT-shaped, T2 (lambda = 150 px)")
+          f"{args.episodes} episodes x {args.length} steps, PushT-shaped, T2 (lambda = 150 px); "
+          f"load average {os.getloadavg()[0]:.1f}")
     bench("MLP (5 x 512)", paper_config("mlp", "rust-pusht"), episodes, args.mlp_steps, device)
     bench("Diffusion Policy (8 layers, width 256)", paper_config("diffusion", "rust-pusht"), episodes, args.dp_steps, device)
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
