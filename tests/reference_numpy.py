@@ -79,14 +79,14 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def _rotate(matrix: np.ndarray, v: np.ndarray, transpose: bool) -> np.ndarray:
-    """``matrix @ v`` (or ``matrixᵀ @ v``) for matrices ``(..., 1, n, n)`` and vectors ``(..., K, n)``."""
-    m = np.swapaxes(matrix, -1, -2) if transpose else matrix
-    return np.sum(m * v[..., None, :], axis=-1)
+    """``R v`` (or ``Rᵀ v``) for matrices ``(..., n, n)`` and row vectors ``(..., K, n)``."""
+    # Row vectors: (R v)ᵀ = vᵀ Rᵀ, one batched (K, n) @ (n, n) product per frame.
+    return v @ (matrix if transpose else np.swapaxes(matrix, -1, -2))
 
 
 def _se2_matrix(frame: np.ndarray) -> np.ndarray:
     c, s = np.cos(frame[..., 2]), np.sin(frame[..., 2])
-    return np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)[..., None, :, :]
+    return np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)
 
 
 def se2_points_to_frame(frame: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -125,24 +125,24 @@ def se2_from_frame(frame: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 def se3_points_to_frame(frame: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Points ``(..., K, 3)`` measured in SE(3) frames ``(..., 7)``: R_fᵀ(p − t_f)."""
-    matrix = quat_to_matrix(frame[..., 3:])[..., None, :, :]
+    matrix = quat_to_matrix(frame[..., 3:])
     return _rotate(matrix, points - frame[..., None, :3], transpose=True)
 
 
 def se3_points_from_frame(frame: np.ndarray, points: np.ndarray) -> np.ndarray:
     """The inverse of :func:`se3_points_to_frame`: t_f + R_f p."""
-    matrix = quat_to_matrix(frame[..., 3:])[..., None, :, :]
+    matrix = quat_to_matrix(frame[..., 3:])
     return frame[..., None, :3] + _rotate(matrix, points, transpose=False)
 
 
 def se3_vectors_to_frame(frame: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """Free vectors ``(..., K, 3)`` rotated into SE(3) frames ``(..., 7)``: R_fᵀ v."""
-    return _rotate(quat_to_matrix(frame[..., 3:])[..., None, :, :], vectors, transpose=True)
+    return _rotate(quat_to_matrix(frame[..., 3:]), vectors, transpose=True)
 
 
 def se3_vectors_from_frame(frame: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """The inverse of :func:`se3_vectors_to_frame`: R_f v."""
-    return _rotate(quat_to_matrix(frame[..., 3:])[..., None, :, :], vectors, transpose=False)
+    return _rotate(quat_to_matrix(frame[..., 3:]), vectors, transpose=False)
 
 
 def se3_to_frame(frame: np.ndarray, poses: np.ndarray) -> np.ndarray:

@@ -2,17 +2,18 @@
 //!
 //! Inputs are float64 numpy arrays, read in place where C-contiguous and otherwise copied
 //! once with the GIL released; anything else numpy reads as an array of bools, integers or
-//! floats (lists, float32 arrays) is converted first. Outputs are new arrays that own the
-//! buffer the crate wrote.
+//! floats (lists, float32 arrays) is converted first. Outputs are new arrays allocated by
+//! numpy (which asks the kernel for huge pages on large buffers, cutting the page-fault cost
+//! of a fresh output) and written in place with the GIL released.
 
-use numpy::ndarray::{ArrayD, ArrayViewD, IxDyn};
+use numpy::ndarray::ArrayViewD;
 use numpy::{
-    IntoPyArray, PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
-    PyUntypedArray, PyUntypedArrayMethods,
+    PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
+    PyUntypedArrayMethods,
 };
-use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
-use pyo3::prelude::*;
 use pst_transforms::{project, se2, se3, validate, TransformError};
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
 
 use crate::gate::gate;
 
@@ -59,10 +60,26 @@ fn with_slice<R>(
     work(slice)
 }
 
-fn output<'py>(py: Python<'py>, shape: &[usize], values: Vec<f64>) -> PyResult<Output<'py>> {
-    let array = ArrayD::from_shape_vec(IxDyn(shape), values)
-        .map_err(|e| PyRuntimeError::new_err(format!("pst internal error: {e}")))?;
-    Ok(array.into_pyarray(py))
+/// A new C-ordered float64 array of `shape`, filled by `fill` with the GIL released.
+/// `fill` must write every element: the buffer starts as numpy's `empty` (not zeroed, which
+/// would cost a pass over the memory), and is only returned if `fill` succeeds.
+fn output<'py, F>(py: Python<'py>, shape: &[usize], fill: F) -> PyResult<Output<'py>>
+where
+    F: FnOnce(&mut [f64]) -> Result<(), String> + Send,
+{
+    // SAFETY: the array is new, C-contiguous and not yet visible to Python or anything else, so
+    // the slice over its `len` elements is the only reference to the buffer while it lives.
+    // numpy's allocator returns foreign memory whose bytes are arbitrary but initialised, and
+    // every bit pattern is a valid f64. A 0-element array gets an empty slice (no pointer use).
+    let array = unsafe { PyArrayDyn::<f64>::new(py, shape, false) };
+    let len = array.len();
+    let out: &mut [f64] = if len == 0 {
+        &mut []
+    } else {
+        unsafe { std::slice::from_raw_parts_mut(array.data(), len) }
+    };
+    gate(py, || fill(out))?;
+    Ok(array)
 }
 
 fn frame_map<'py>(
@@ -75,19 +92,24 @@ fn frame_map<'py>(
     transform: FrameFn,
 ) -> PyResult<Output<'py>> {
     let (frame, entities) = (read("frame", frame)?, read(entity_arg, entities)?);
-    let k = validate::entity_shape(frame.shape(), frame_dim, entity_arg, entities.shape(), entity_dim)
-        .map_err(value_error)?;
+    let k = validate::entity_shape(
+        frame.shape(),
+        frame_dim,
+        entity_arg,
+        entities.shape(),
+        entity_dim,
+    )
+    .map_err(value_error)?;
     let leading = &frame.shape()[..frame.ndim() - 1];
     let shape = entities.shape();
     let (frame, entities) = (frame.as_array(), entities.as_array());
-    let values = gate(py, || {
-        let mut out = vec![0.0; entities.len()];
+    output(py, shape, |out| {
         with_slice(&frame, |f| {
-            with_slice(&entities, |e| transform(f, e, k, &mut out).map_err(|e| e.message(leading)))
-        })?;
-        Ok::<_, String>(out)
-    })?;
-    output(py, shape, values)
+            with_slice(&entities, |e| {
+                transform(f, e, k, out).map_err(|e| e.message(leading))
+            })
+        })
+    })
 }
 
 macro_rules! frame_functions {
@@ -141,20 +163,21 @@ frame_functions! {
 /// Points `(..., D)` projected onto the ball of radius `lam` > 0 around the origin (T2's
 /// proj): a point with norm < `lam` is unchanged, any other is scaled to norm `lam`.
 #[pyfunction]
-fn project_to_ball<'py>(py: Python<'py>, points: Input<'_, 'py>, lam: f64) -> PyResult<Output<'py>> {
+fn project_to_ball<'py>(
+    py: Python<'py>,
+    points: Input<'_, 'py>,
+    lam: f64,
+) -> PyResult<Output<'py>> {
     let points = read("points", points)?;
     let d = validate::point_shape("points", points.shape()).map_err(value_error)?;
     let leading = &points.shape()[..points.ndim() - 1];
     let shape = points.shape();
     let view = points.as_array();
-    let values = gate(py, || {
-        let mut out = vec![0.0; view.len()];
+    output(py, shape, |out| {
         with_slice(&view, |p| {
-            project::project_to_ball(p, d, lam, &mut out).map_err(|e| e.message(leading))
-        })?;
-        Ok::<_, String>(out)
-    })?;
-    output(py, shape, values)
+            project::project_to_ball(p, d, lam, out).map_err(|e| e.message(leading))
+        })
+    })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -142,11 +142,11 @@ where
 }
 
 #[inline(always)]
-fn as_array<const N: usize>(row: &[f64]) -> &[f64; N] {
+pub(crate) fn as_array<const N: usize>(row: &[f64]) -> &[f64; N] {
     row.try_into().expect("rows come from chunks_exact(N)")
 }
 
 #[inline(always)]
-fn as_array_mut<const N: usize>(row: &mut [f64]) -> &mut [f64; N] {
+pub(crate) fn as_array_mut<const N: usize>(row: &mut [f64]) -> &mut [f64; N] {
     row.try_into().expect("rows come from chunks_exact_mut(N)")
 }

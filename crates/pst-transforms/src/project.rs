@@ -1,7 +1,7 @@
 //! The λ-ball projection of T2 (the paper's proj): a point inside the ball of radius `lam`
 //! around the origin stays, any other is scaled onto its surface.
 
-use crate::batch::per_row;
+use crate::batch::{as_array, as_array_mut, per_row};
 use crate::error::{Fault, TransformError};
 use crate::validate::{finite, radius};
 
@@ -16,8 +16,7 @@ use crate::validate::{finite, radius};
 /// ```
 #[inline(always)]
 pub fn project_point(point: &[f64], lam: f64, out: &mut [f64]) -> Result<(), Fault> {
-    finite(point)?;
-    let scale = scale(point, lam);
+    let scale = scale(point, lam)?;
     for (o, &p) in out.iter_mut().zip(point) {
         *o = p * scale;
     }
@@ -26,28 +25,32 @@ pub fn project_point(point: &[f64], lam: f64, out: &mut [f64]) -> Result<(), Fau
 
 /// The factor that brings `point` into the `lam`-ball: 1 inside, `lam / |point|` outside.
 #[inline(always)]
-fn scale(point: &[f64], lam: f64) -> f64 {
-    // Below this (or past f64::MAX) the sum of squares has lost digits to underflow (overflow).
+fn scale(point: &[f64], lam: f64) -> Result<f64, Fault> {
+    // Inside this range the plain sum of squares is exact to rounding, and it also proves every
+    // value finite (a NaN or an infinity would make it NaN or infinite): the common case pays
+    // for no separate check. Outside it, squares have under- or overflowed, or a value is bad.
     const TINY: f64 = 1e-250;
     let norm2: f64 = point.iter().map(|p| p * p).sum();
-    if norm2.is_finite() && norm2 > TINY {
-        let norm = norm2.sqrt();
-        return if norm < lam { 1.0 } else { lam / norm };
+    if (TINY..=f64::MAX).contains(&norm2) {
+        // Branch-free: whether a point lies inside is data-dependent and mispredicts. Inside,
+        // lam / norm > 1 and the point is multiplied by exactly 1.
+        return Ok((lam / norm2.sqrt()).min(1.0));
     }
+    finite(point)?;
     let largest = point.iter().fold(0.0_f64, |m, p| m.max(p.abs()));
     if largest == 0.0 {
-        return 1.0;
+        return Ok(1.0);
     }
     let relative = point
         .iter()
         .map(|p| (p / largest).powi(2))
         .sum::<f64>()
         .sqrt();
-    if largest * relative < lam {
+    Ok(if largest * relative < lam {
         1.0
     } else {
         lam / largest / relative
-    }
+    })
 }
 
 /// Projects `points` (rows of `d` values) onto the `lam`-ball; see [`project_point`].
@@ -58,5 +61,18 @@ pub fn project_to_ball(
     out: &mut [f64],
 ) -> Result<(), TransformError> {
     radius(lam)?;
-    per_row("points", points, d, out, |p, o| project_point(p, lam, o))
+    match d {
+        2 => per_row("points", points, d, out, fixed::<2>(lam)),
+        3 => per_row("points", points, d, out, fixed::<3>(lam)),
+        _ => per_row("points", points, d, out, |p, o| project_point(p, lam, o)),
+    }
+}
+
+/// [`project_point`] on rows known to hold `D` values: the compiler then unrolls its loops,
+/// several times faster than loops of a length known only at run time.
+fn fixed<const D: usize>(lam: f64) -> impl Fn(&[f64], &mut [f64]) -> Result<(), Fault> + Sync {
+    move |p, o| {
+        let (p, o): (&[f64; D], &mut [f64; D]) = (as_array(p), as_array_mut(o));
+        project_point(p, lam, o)
+    }
 }

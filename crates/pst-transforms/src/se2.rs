@@ -23,10 +23,12 @@ use crate::validate::finite;
 /// ```
 #[inline(always)]
 pub fn wrap_angle(angle: f64) -> f64 {
-    if angle > -PI && angle <= PI {
-        return angle;
+    if angle.abs() < 3.0 * PI {
+        // Branch-free for the common case (a difference or sum of wrapped angles), where a
+        // branch on the range would mispredict; a ± 2π is exact here (Sterbenz's lemma).
+        let turns = f64::from(u8::from(angle > PI)) - f64::from(u8::from(angle <= -PI));
+        return angle - TAU * turns;
     }
-    // For |angle| < 2π (a difference or sum of wrapped angles) both steps are exact (Sterbenz).
     let r = angle.rem_euclid(TAU);
     if r > PI {
         r - TAU

@@ -16,7 +16,13 @@ use crate::validate::{finite, unit_quaternion};
 /// The quaternion `w, x, y, z` normalised, with the sign that makes `w >= 0`.
 #[inline(always)]
 pub fn canonical_quaternion(q: &Quaternion<f64>) -> [f64; 4] {
-    let scale = q.w.signum() / q.norm();
+    canonical_scaled(q, q.norm())
+}
+
+/// `q / norm`, with the sign that makes `w >= 0`.
+#[inline(always)]
+fn canonical_scaled(q: &Quaternion<f64>, norm: f64) -> [f64; 4] {
+    let scale = q.w.signum() / norm;
     [q.w * scale, q.i * scale, q.j * scale, q.k * scale]
 }
 
@@ -25,17 +31,24 @@ fn quaternion(pose: &[f64; 7]) -> Quaternion<f64> {
     Quaternion::new(pose[3], pose[4], pose[5], pose[6])
 }
 
+/// A pose from a position and the product `orientation` of the frame's unit quaternion with
+/// the quaternion of `entity`: the product's norm is the entity quaternion's, already at hand
+/// (and common with the check), so no second norm is taken.
 #[inline(always)]
-fn pose(position: Vector3<f64>, orientation: &Quaternion<f64>) -> [f64; 7] {
-    let [w, x, y, z] = canonical_quaternion(orientation);
+fn pose(position: Vector3<f64>, orientation: &Quaternion<f64>, entity: &[f64; 7]) -> [f64; 7] {
+    let [w, x, y, z] = canonical_scaled(orientation, quaternion(entity).norm());
     [position.x, position.y, position.z, w, x, y, z]
 }
 
 /// Refuses a pose with a non-finite value or a quaternion too far from unit norm.
 #[inline(always)]
 pub fn check_pose(pose: &[f64; 7]) -> Result<(), Fault> {
-    finite(pose)?;
-    unit_quaternion(quaternion(pose).norm_squared())
+    finite(&pose[..3])?;
+    // A NaN or an infinity in the quaternion fails the norm check too: only then is it named.
+    unit_quaternion(quaternion(pose).norm_squared()).map_err(|fault| match finite(&pose[3..]) {
+        Ok(()) => fault,
+        Err(non_finite) => non_finite,
+    })
 }
 
 /// A checked SE(3) frame with its rotation precomputed, to apply to many entities.
@@ -70,7 +83,7 @@ impl Frame3 {
     pub fn pose_to_frame(&self, pose: &[f64; 7]) -> [f64; 7] {
         let position = Vector3::new(pose[0], pose[1], pose[2]) - self.translation;
         let orientation = self.rotation.conjugate().into_inner() * quaternion(pose);
-        self::pose(self.matrix.tr_mul(&position), &orientation)
+        self::pose(self.matrix.tr_mul(&position), &orientation, pose)
     }
 
     /// A pose measured in this frame, back in the world: the inverse of [`Self::pose_to_frame`].
@@ -78,7 +91,11 @@ impl Frame3 {
     pub fn pose_from_frame(&self, pose: &[f64; 7]) -> [f64; 7] {
         let position = Vector3::new(pose[0], pose[1], pose[2]);
         let orientation = self.rotation.into_inner() * quaternion(pose);
-        self::pose(self.translation + self.matrix * position, &orientation)
+        self::pose(
+            self.translation + self.matrix * position,
+            &orientation,
+            pose,
+        )
     }
 
     /// A world point measured in this frame: R_fᵀ(p − t_f).

@@ -58,7 +58,9 @@ pub fn radius(lam: f64) -> Result<(), TransformError> {
 /// Refuses a row holding a NaN or an infinity.
 #[inline(always)]
 pub fn finite(values: &[f64]) -> Result<(), Fault> {
-    if values.iter().all(|x| x.is_finite()) {
+    // x * 0 is 0 for every finite x and NaN for NaN and ±inf: one branch per row, not one per
+    // value, and no overflow (unlike a plain sum).
+    if values.iter().fold(0.0, |acc, &x| acc + x * 0.0) == 0.0 {
         Ok(())
     } else {
         Err(Fault::NonFinite)
