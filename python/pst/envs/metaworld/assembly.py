@@ -66,7 +66,7 @@ YAW_RATE = 0.03
 ALPHA_LIMIT = math.pi / 2
 """Bound in radians of the commanded yaw α."""
 HORIZON = 300
-"""Env steps per episode (3.75 s): the yaw-aware expert needs at most ~190."""
+"""Env steps per episode (3.75 s): the yaw-aware expert first succeeds within 195 from any tested start."""
 
 ID_LOW, ID_HIGH = np.array([-0.15, 0.43]), np.array([0.15, 0.67])
 """The in-distribution rectangle of handle positions `x, y` in metres (the paper's)."""

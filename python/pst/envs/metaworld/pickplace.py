@@ -44,7 +44,7 @@ CUBE_HALF_WIDTH = 0.02
 SUCCESS_RADIUS = 0.07
 """Meta-World's success threshold on the cube's distance to the goal, in metres."""
 HORIZON = 200
-"""Env steps per episode (2.5 s): the expert needs at most ~110 from any OOD start."""
+"""Env steps per episode (2.5 s): the expert first succeeds within 125 on 100 seeded OOD starts."""
 
 ID_LOW, ID_HIGH = np.array([-0.15, 0.48]), np.array([0.15, 0.62])
 """The in-distribution rectangle of cube positions `x, y` in metres (the paper's)."""
