@@ -84,7 +84,8 @@ def main() -> None:
     lam = 1.0
 
     print(f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs "
-          f"(RAYON_NUM_THREADS={os.environ.get('RAYON_NUM_THREADS', 'unset')})")
+          f"(RAYON_NUM_THREADS={os.environ.get('RAYON_NUM_THREADS', 'unset')}), "
+          f"load average {os.getloadavg()[0]:.1f} (other jobs share the CPUs: compare ratios)")
     print(f"large batch: N = {args.n:,} frames, K = {args.k} entities, median of {args.repeats}")
     print(f"{'function':<22}{'rust ms':>10}{'numpy ms':>10}{'copy ms':>10}{'numpy/rust':>12}{'rust/copy':>11}")
     for name, rust, numpy_, entities in cases(args.n, args.k, lam):

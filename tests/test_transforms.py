@@ -187,6 +187,8 @@ def test_lists_ints_and_float32_are_converted_and_inputs_left_alone():
     out = T.se2_points_to_frame(np.zeros(3), points)
     np.testing.assert_array_equal(points, before)
     assert not np.shares_memory(out, points) and out.flags.c_contiguous and out.flags.writeable
+    big_endian = np.array([[3.0, 4.0]], dtype=">f8")
+    np.testing.assert_allclose(T.project_to_ball(big_endian, 1.0), [[0.6, 0.8]], rtol=0, atol=1e-15)
     readonly = points.copy()
     readonly.flags.writeable = False
     np.testing.assert_array_equal(T.project_to_ball(readonly, 10.0), points)
