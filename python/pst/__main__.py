@@ -4,4 +4,7 @@ import sys
 
 from pst.cli import main
 
-sys.exit(main())
+# The guard matters: process-parallel evaluation starts workers with `spawn`, which
+# re-imports this module in each worker.
+if __name__ == "__main__":
+    sys.exit(main())
