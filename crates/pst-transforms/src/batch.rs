@@ -107,6 +107,44 @@ pub(crate) fn per_row<Apply>(
 where
     Apply: Fn(&[f64], &mut [f64]) -> Result<(), Fault> + Sync,
 {
+    per_block(arg, input, d, out, |first, input, out| {
+        rows(arg, first, input, d, out, &apply)
+    })
+}
+
+/// The serial loop of [`per_row`] over one block whose first row is `first`.
+#[inline(always)]
+pub(crate) fn rows<Apply>(
+    arg: &'static str,
+    first: usize,
+    input: &[f64],
+    d: usize,
+    out: &mut [f64],
+    apply: &Apply,
+) -> Result<(), TransformError>
+where
+    Apply: Fn(&[f64], &mut [f64]) -> Result<(), Fault>,
+{
+    let pairs = input.chunks_exact(d).zip(out.chunks_exact_mut(d));
+    for (i, (p, o)) in pairs.enumerate() {
+        apply(p, o).map_err(at(arg, first + i, None))?;
+    }
+    Ok(())
+}
+
+/// Splits `input` (rows of `d` values) and `out` (same layout) into blocks of whole rows and
+/// runs `block(first_row, input_block, out_block)` on each: on rayon's pool for large inputs.
+/// Returns the error of the first block that fails.
+pub(crate) fn per_block<Block>(
+    arg: &'static str,
+    input: &[f64],
+    d: usize,
+    out: &mut [f64],
+    block: Block,
+) -> Result<(), TransformError>
+where
+    Block: Fn(usize, &[f64], &mut [f64]) -> Result<(), TransformError> + Sync,
+{
     check_len("out", input.len(), out.len())?;
     if d == 0 {
         return Ok(());
@@ -118,25 +156,14 @@ where
             got: input.len(),
         });
     }
-    let run = |first: usize, input: &[f64], out: &mut [f64]| {
-        for (i, (p, o)) in input
-            .chunks_exact(d)
-            .zip(out.chunks_exact_mut(d))
-            .enumerate()
-        {
-            apply(p, o).map_err(at(arg, first + i, None))?;
-        }
-        Ok(())
-    };
-    let rows = input.len() / d;
-    if rows < PARALLEL_MIN_ROWS {
-        return run(0, input, out);
+    if input.len() / d < PARALLEL_MIN_ROWS {
+        return block(0, input, out);
     }
     input
         .par_chunks(CHUNK_ROWS * d)
         .zip(out.par_chunks_mut(CHUNK_ROWS * d))
         .enumerate()
-        .map(|(c, (p, o))| run(c * CHUNK_ROWS, p, o))
+        .map(|(c, (p, o))| block(c * CHUNK_ROWS, p, o))
         .find_map_first(Result::err)
         .map_or(Ok(()), Err)
 }

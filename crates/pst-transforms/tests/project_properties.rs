@@ -107,6 +107,24 @@ fn bad_radius_and_values_are_refused() {
 }
 
 #[test]
+fn batches_with_zero_and_underflowing_points_match_the_per_point_projection() {
+    for lam in [1.0, 1e-171, 1e-130] {
+        let mut points = vec![0.0; 3 * 5000];
+        points[3] = 2.0;
+        points[7] = 1e-170;
+        points[3 * 4999 + 2] = -3e-164;
+        let mut out = vec![f64::NAN; points.len()];
+        project_to_ball(&points, 3, lam, &mut out).unwrap();
+        for (p, o) in points.chunks_exact(3).zip(out.chunks_exact(3)) {
+            assert_eq!(o, &project(p, lam)[..], "lam {lam}, point {p:?}");
+        }
+    }
+    let mut out = [0.0; 3];
+    project_point(&[1e-170, 0.0, 0.0], 1e-171, &mut out).unwrap();
+    assert!((out[0] - 1e-171).abs() < 1e-186, "{out:?}");
+}
+
+#[test]
 fn zero_dimensional_points_project_to_nothing() {
     assert_eq!(project_to_ball(&[], 0, 1.0, &mut []), Ok(()));
 }
