@@ -159,3 +159,38 @@ fn slices_that_do_not_fit_the_row_counts_are_refused() {
         Err(TransformError::Length { arg: "out", .. })
     ));
 }
+
+#[test]
+fn few_frames_with_many_entities_each_split_and_agree() {
+    let (rows, k) = (3, 3 * PARALLEL_MIN_ROWS);
+    let frames = se3_rows(rows, 10);
+    let mut points: Vec<f64> = se3_rows(rows * k, 11)
+        .chunks_exact(7)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    let mut out = vec![0.0; points.len()];
+    se3::points_from_frame(&frames, &points, k, &mut out).unwrap();
+    for (n, f) in frames.chunks_exact(7).enumerate() {
+        let frame = Frame3::new(f.try_into().unwrap()).unwrap();
+        for j in (0..k).step_by(997) {
+            let at = (n * k + j) * 3;
+            assert_eq!(
+                &out[at..at + 3],
+                &frame.point_from_frame(points[at..at + 3].try_into().unwrap())[..]
+            );
+        }
+    }
+    points[(2 * k + 5) * 3] = f64::NAN;
+    points[(k + 6000) * 3] = f64::NAN;
+    points[(k + 7) * 3 + 1] = f64::INFINITY;
+    let error = se3::points_from_frame(&frames, &points, k, &mut out).unwrap_err();
+    assert_eq!(
+        error,
+        TransformError::Value {
+            arg: "points",
+            row: 1,
+            entity: Some(7),
+            fault: Fault::NonFinite
+        }
+    );
+}
