@@ -49,15 +49,10 @@ fn read<'py>(arg: &str, value: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDy
 }
 
 /// Runs `work` on the row-major buffer of `view`, copying it first only if it is not one.
-fn with_slice<R>(
-    view: &ArrayViewD<'_, f64>,
-    work: impl FnOnce(&[f64]) -> Result<R, String>,
-) -> Result<R, String> {
+fn with_slice<R>(view: &ArrayViewD<'_, f64>, work: impl FnOnce(&[f64]) -> R) -> R {
     let contiguous = view.as_standard_layout();
-    let slice = contiguous
-        .as_slice()
-        .ok_or_else(|| "pst internal error: standard layout without a slice".to_string())?;
-    work(slice)
+    // Cannot fail; were it to, the gate turns the panic into a RuntimeError.
+    work(contiguous.as_slice().expect("a standard-layout array has a slice"))
 }
 
 /// A new C-ordered float64 array of `shape`, filled by `fill` with the GIL released.
