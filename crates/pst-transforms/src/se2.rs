@@ -2,7 +2,7 @@
 //!
 //! The batched functions take `frame` as `n` rows of 3 values and the entities as `n * k`
 //! rows (the `k` entities of frame row 0, then those of row 1, ...), and write `out` in the
-//! entities' layout. They check every value first in its row and return the first bad row.
+//! entities' layout. They check every value and return the error of the first bad row.
 
 use std::f64::consts::{PI, TAU};
 

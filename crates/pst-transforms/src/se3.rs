@@ -5,7 +5,7 @@
 //! by more than [`crate::QUATERNION_NORM_TOLERANCE`] are refused; others are normalised.
 //! The batched functions take `frame` as `n` rows of 7 values and the entities as `n * k`
 //! rows (the `k` entities of frame row 0, then those of row 1, ...), and write `out` in the
-//! entities' layout. They check every value first in its row and return the first bad row.
+//! entities' layout. They check every value and return the error of the first bad row.
 
 use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
@@ -13,15 +13,9 @@ use crate::batch::per_frame;
 use crate::error::{Fault, TransformError};
 use crate::validate::{finite, unit_quaternion};
 
-/// The quaternion `w, x, y, z` normalised, with the sign that makes `w >= 0`.
+/// `q / norm` as `w, x, y, z`, with the sign that makes `w >= 0`.
 #[inline(always)]
-pub fn canonical_quaternion(q: &Quaternion<f64>) -> [f64; 4] {
-    canonical_scaled(q, q.norm())
-}
-
-/// `q / norm`, with the sign that makes `w >= 0`.
-#[inline(always)]
-fn canonical_scaled(q: &Quaternion<f64>, norm: f64) -> [f64; 4] {
+fn canonical(q: &Quaternion<f64>, norm: f64) -> [f64; 4] {
     let scale = q.w.signum() / norm;
     [q.w * scale, q.i * scale, q.j * scale, q.k * scale]
 }
@@ -36,7 +30,7 @@ fn quaternion(pose: &[f64; 7]) -> Quaternion<f64> {
 /// (and common with the check), so no second norm is taken.
 #[inline(always)]
 fn pose(position: Vector3<f64>, orientation: &Quaternion<f64>, entity: &[f64; 7]) -> [f64; 7] {
-    let [w, x, y, z] = canonical_scaled(orientation, quaternion(entity).norm());
+    let [w, x, y, z] = canonical(orientation, quaternion(entity).norm());
     [position.x, position.y, position.z, w, x, y, z]
 }
 
