@@ -5,14 +5,13 @@ Each policy trains through `pst.train.train` itself (the real loop: batches, opt
 schedule, EMA) in T2 on PushT-shaped synthetic episodes (SE(2) point EE, one block, one
 goal). Steps/s comes from the median epoch between the first one and the last one, so neither
 warm-up nor the final checkpoint counts. CPU time (all threads of this process) is printed
-next to wall time: on a machine shared with other jobs, wall time swings with their load,
-CPU time per step much less, so the train/bare ratio is taken on CPU time. The transforms are applied once
+next to wall time, since on a machine shared with other jobs wall time swings with their load. The transforms are applied once
 per run to the whole dataset (`make_dataset`); their share is reported against one epoch of
 training on the full dataset and against the paper's whole run.
 
-The baseline, in the same process: a bare PyTorch loop (the same policy, optimiser and batch
-size on pre-normalised random tensors: forward, backward, step, nothing else), so that the
-ratio shows what the loop itself adds.
+The baseline, in the same process and interleaved with the training epochs: a bare PyTorch
+loop (the same policy, optimiser and batch size on pre-normalised random tensors: forward,
+backward, step, nothing else), so that the ratio shows what the loop itself adds.
 
 Run: `python benches/bench_training.py` (defaults fit a few minutes on 2 CPU cores;
 `--dp-steps` can be raised on a GPU).
@@ -64,69 +63,86 @@ def now() -> tuple[float, float]:
     return time.perf_counter(), time.process_time()
 
 
-def bare_step_s(cfg: TrainConfig, space: ProblemSpace, steps: int, device: str) -> tuple[float, float]:
-    """Median wall and CPU seconds of one forward, backward and optimiser step alone, after
-    two warm-up steps."""
-    torch.manual_seed(0)
-    policy = make_policy(cfg.policy, space.input_dim, space.action_dim).to(device).train()
-    opt = policy.make_optimizer()
-    x = torch.randn(cfg.batch_size, space.input_dim, device=device)
-    y = torch.rand(cfg.batch_size, space.chunk, space.action_dim, device=device) * 2 - 1
-    times = []
-    for _ in range(steps + 2):
+class BareLoop:
+    """Forward, backward and optimiser step alone: the same policy, optimiser and batch size
+    on fixed pre-normalised random tensors."""
+
+    def __init__(self, cfg: TrainConfig, space: ProblemSpace, device: str):
+        self.policy = make_policy(cfg.policy, space.input_dim, space.action_dim).to(device).train()
+        self.opt = self.policy.make_optimizer()
+        self.x = torch.randn(cfg.batch_size, space.input_dim, device=device)
+        self.y = torch.rand(cfg.batch_size, space.chunk, space.action_dim, device=device) * 2 - 1
+        self.device = device
+        self.run(2)
+
+    def run(self, steps: int) -> tuple[float, float]:
+        """Wall and CPU seconds of `steps` steps."""
         t0 = now()
-        loss, _ = policy({"x": x, "y": y})
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
-        _sync(device)
+        for _ in range(steps):
+            loss, _ = self.policy({"x": self.x, "y": self.y})
+            self.opt.zero_grad(set_to_none=True)
+            loss.backward()
+            self.opt.step()
+        if self.device.startswith("cuda"):
+            torch.cuda.synchronize()
         t1 = now()
-        times.append((t1[0] - t0[0], t1[1] - t0[1]))
-    wall, cpu = np.median(np.array(times[2:]), axis=0)
-    return float(wall), float(cpu)
-
-
-def _sync(device: str) -> None:
-    if device.startswith("cuda"):
-        torch.cuda.synchronize()
+        return t1[0] - t0[0], t1[1] - t0[1]
 
 
 def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, device: str) -> None:
     space = space_for(cfg.policy.history, cfg.policy.chunk)
-    bare_wall, bare_cpu = bare_step_s(cfg, space, steps, device)
     # The transform cost on the whole dataset, as a run pays it once.
     transform_s = min(make_dataset(episodes, space).transform_s for _ in range(3))
     n_full = sum(len(e) for e in episodes)
     steps_full = math.ceil(n_full / cfg.batch_size)
 
     # Train on a prefix of the dataset with `per_epoch` batches, so that a few short epochs
-    # cover the timed steps; the step cost does not depend on the dataset size.
-    per_epoch = max(1, min(steps_full, steps // 3))
+    # cover the timed steps; the step cost does not depend on the dataset size. Exactly
+    # `per_epoch` full batches: a partial last batch would flatter the per-step time.
+    if n_full < cfg.batch_size:
+        raise ValueError(f"episodes: {n_full} windows, fewer than one batch of {cfg.batch_size}")
+    per_epoch = max(1, min(n_full // cfg.batch_size, steps // 9))
     epochs = math.ceil(steps / per_epoch) + 2
     need = per_epoch * cfg.batch_size
     subset, total = [], 0
     for e in episodes:
         if total >= need:
             break
-        subset.append(e)
-        total += len(e)
-    stamps: dict[int, tuple[float, float]] = {}
+        k = min(len(e), need - total)
+        subset.append(Episode(e.obs[:k], e.actions[:k], e.rewards[:k], e.init, e.success))
+        total += k
+
+    # After each training epoch the callback runs the bare loop for as many steps, so that
+    # both see the same load of a shared machine; epoch k's time runs from the end of the
+    # callback after epoch k - 1 to the callback after epoch k. Epoch 1 (warm-up) and the
+    # last epoch (its checkpoint) are not timed.
+    bare = BareLoop(cfg, space, device)
+    train_t: list[tuple[float, float]] = []
+    bare_t: list[tuple[float, float]] = []
+    epoch_start = [now()]
+
+    def on_epoch_end(done: int, loss: float) -> None:
+        end = now()
+        if 2 <= done < epochs:
+            train_t.append((end[0] - epoch_start[0][0], end[1] - epoch_start[0][1]))
+        if done < epochs - 1:
+            bare_t.append(bare.run(per_epoch))
+        epoch_start[0] = now()
+
     run = replace(cfg, epochs=epochs, checkpoint_every=10**9)
     with tempfile.TemporaryDirectory() as out:
-        res = train(run, subset, space, out, seed=0, device=device, progress=False,
-                    on_epoch_end=lambda done, loss: stamps.setdefault(done, now()))
-    steps_per_epoch = math.ceil(res.n_samples / cfg.batch_size)
-    timed_steps = (epochs - 2) * steps_per_epoch
-    epoch_times = np.array([np.subtract(stamps[k], stamps[k - 1]) for k in range(2, epochs)])
-    wall, cpu = np.median(epoch_times, axis=0) / steps_per_epoch
-    sps = 1.0 / wall
-    epoch_s = steps_full / sps
+        res = train(run, subset, space, out, seed=0, device=device, progress=False, on_epoch_end=on_epoch_end)
+    if res.n_samples != need:
+        raise RuntimeError(f"trained on {res.n_samples} windows, expected {need}")
+    wall, cpu = np.median(np.array(train_t), axis=0) / per_epoch
+    bare_wall, bare_cpu = np.median(np.array(bare_t), axis=0) / per_epoch
+    epoch_s = steps_full * wall
     run_s = epoch_s * cfg.epochs
-    n_params = sum(p.numel() for p in make_policy(cfg.policy, space.input_dim, space.action_dim).parameters())
-    print(f"{name}: {n_params:,} parameters, batch {cfg.batch_size}, {timed_steps} timed steps ({steps} bare)")
-    print(f"  pst.train.train   {sps:8.2f} steps/s   wall {1e3 * wall:8.1f} ms/step   CPU {1e3 * cpu:8.1f} ms/step")
+    n_params = sum(p.numel() for p in bare.policy.parameters())
+    print(f"{name}: {n_params:,} parameters, batch {cfg.batch_size}, {len(train_t)} x {per_epoch} steps timed, interleaved")
+    print(f"  pst.train.train   {1 / wall:8.2f} steps/s   wall {1e3 * wall:8.1f} ms/step   CPU {1e3 * cpu:8.1f} ms/step")
     print(f"  bare torch loop   {1 / bare_wall:8.2f} steps/s   wall {1e3 * bare_wall:8.1f} ms/step   CPU {1e3 * bare_cpu:8.1f} ms/step")
-    print(f"  ratio train/bare  CPU time per step {cpu / bare_cpu:.3f} (wall {wall / bare_wall:.3f})")
+    print(f"  ratio train/bare  wall {wall / bare_wall:.3f}, CPU {cpu / bare_cpu:.3f} (per step)")
     print(f"  full dataset      {n_full} windows = {steps_full} steps/epoch = {epoch_s:.1f} s/epoch; "
           f"paper run {cfg.epochs} epochs = {run_s / 3600:.2f} h")
     print(f"  transforms (T2)   {transform_s * 1e3:.1f} ms once per run = {100 * transform_s / (transform_s + epoch_s):.3f}% "
