@@ -4,16 +4,20 @@ input, round trips, and each kind of bad input with the message it must give."""
 
 from __future__ import annotations
 
+import ast
+import inspect
 import subprocess
 import sys
 import textwrap
 import zlib
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+import pst._native as native
 import pst.transforms as T
 import reference_numpy as R
 
@@ -343,3 +347,12 @@ def test_weird_input_never_aborts_the_process():
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "survived 16"
+
+
+def test_the_stubs_match_the_native_signatures():
+    """python/pst/_native.pyi declares each transform with the parameter names the extension has."""
+    stub = ast.parse((Path(native.__file__).parent / "_native.pyi").read_text())
+    declared = {node.name: [a.arg for a in node.args.args] for node in stub.body if isinstance(node, ast.FunctionDef)}
+    for name in [*FUNCTIONS, "project_to_ball"]:
+        assert name in T.__all__
+        assert declared[name] == list(inspect.signature(getattr(native, name)).parameters), name
