@@ -57,8 +57,9 @@ where
         });
     }
     let rows = frame.len() / F;
-    let per_row = k * E;
-    check_len(entity_arg, rows * per_row, entities.len())?;
+    let per_row = k.saturating_mul(E);
+    // Saturated products cannot match a real slice length, so an absurd `k` is refused too.
+    check_len(entity_arg, rows.saturating_mul(per_row), entities.len())?;
     check_len("out", entities.len(), out.len())?;
 
     // The entities of frame `row` from index `first` on.

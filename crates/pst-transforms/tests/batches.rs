@@ -158,6 +158,10 @@ fn slices_that_do_not_fit_the_row_counts_are_refused() {
         se3::to_frame(&frame, &[0.0; 14], 2, &mut out[..7]),
         Err(TransformError::Length { arg: "out", .. })
     ));
+    assert!(matches!(
+        se3::to_frame(&frame, &[0.0; 14], usize::MAX, &mut out),
+        Err(TransformError::Length { arg: "poses", .. })
+    ));
 }
 
 #[test]
