@@ -120,6 +120,9 @@ def test_checkpoint_holds_everything_and_no_temp_files(tmp_path: Path):
     for key in ("model", "ema", "optimizer", "lr_scheduler", "rng", "epoch", "train_config", "normalizer", "space", "versions"):
         assert key in state, key
     assert state["ema"]["updates"] == result.steps and state["epoch"] == 2
+    # Cosine schedule stepped per batch: it has run all steps and decayed to 0.
+    assert state["lr_scheduler"]["last_epoch"] == result.steps == 2 * 6
+    assert state["lr_scheduler"]["_last_lr"] == [0.0, 0.0]
     assert ProblemSpace.from_dict(state["space"]) == space
     assert TrainConfig.from_dict(state["train_config"]) == config_for(TINY_DP, epochs=2)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["last.pt", "run.json"]
@@ -128,6 +131,13 @@ def test_checkpoint_holds_everything_and_no_temp_files(tmp_path: Path):
     assert set(record["versions"]) == {"pst", "torch", "numpy", "python"}
     assert record["feature_names"] == list(space.feature_names) and record["n_samples"] == 6 * 15
     assert len(record["losses"]) == 2 and record["timing"]["steps"] == result.steps
+
+
+def test_mlp_learning_rate_stays_at_the_papers_value(tmp_path: Path):
+    result = train(config_for(TINY_MLP, epochs=2), episodes(), pusht_like_space(1, 1), tmp_path, seed=0, device="cpu", progress=False)
+    state = load_checkpoint(result.checkpoint)
+    assert state["lr_scheduler"]["_last_lr"] == [1e-3] and state["ema"] is None
+    assert state["optimizer"]["param_groups"][0]["weight_decay"] == 1e-5
 
 
 def test_resuming_into_another_runs_directory_is_refused(tmp_path: Path):

@@ -27,7 +27,7 @@ from pst.data.episode import Episode
 from pst.transforms.observation import Observation
 
 if TYPE_CHECKING:
-    from pst.transforms import ProblemSpace
+    from pst.transforms.problem_space import ProblemSpace
 
 _FIELDS = ("ee", "entities", "targets", "extras")
 

@@ -29,7 +29,7 @@ from tqdm.auto import tqdm
 
 from pst.data.episode import Episode
 from pst.data.windows import WindowDataset, make_dataset
-from pst.policies import Normalizer, Policy, make_policy
+from pst.policies import Normalizer, make_policy
 from pst.train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint, versions, write_json
 from pst.train.config import TrainConfig
 from pst.train.ema import EMA
