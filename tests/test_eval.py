@@ -333,3 +333,15 @@ def test_write_report_makes_figures_and_markdown(tmp_path):
                    "| T2 λ=0.5 |", "| T2 λ=1 |", "not a best case"):  # fmt: skip
         assert needle in report
     assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temp files
+
+
+def test_one_seed_summary_has_null_std_and_says_so():
+    from pst.eval.report import summary_markdown
+
+    task = RingTask()
+    sets = make_eval_sets(task, 4, 6, seed=0)
+    records = [r for r in _fake_records(task, sets) if r["seed"] == 0]
+    rows = summary(records)
+    assert all(row[split][m]["std"] is None for row in rows for split in ("id", "ood") for m in ("final_reward", "success"))
+    json.dumps(rows, allow_nan=False)  # strict JSON
+    assert "(1 seed)" in summary_markdown(rows)

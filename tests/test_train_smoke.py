@@ -1,0 +1,60 @@
+"""`python train.py` end to end on rust-pusht at a tiny budget, once per policy: the run
+directory holds results.json with the documented keys, report.md and its figures."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pst.eval.report import EPISODE_KEYS
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _train(tmp_path: Path, *args: str) -> tuple[Path, str]:
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "train.py"), "--env", "rust-pusht", "--out", str(out), "--device", "cpu",
+           "--data-dir", str(tmp_path / "data"), "--demos", "3", "--eval-id", "3", "--eval-ood", "5",
+           "--seeds", "1", "--epochs", "1", *args]  # fmt: skip
+    done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-4000:]
+    return out, done.stdout
+
+
+def _check_run(out: Path, stdout: str, policy: str, spaces: tuple[str, ...]) -> dict:
+    results = json.loads((out / "results.json").read_text())
+    assert results["config"]["policy"] == policy and results["config"]["env"] == "rust-pusht"
+    assert results["command"].startswith("python train.py --env rust-pusht")
+    assert set(results["versions"]) >= {"pst", "torch", "numpy", "python"}
+    assert results["eval_sets"]["n_id"] == 3 and results["eval_sets"]["n_ood"] == 5
+    episodes = results["episodes"]
+    assert len(episodes) == len(spaces) * 8
+    assert all(tuple(e) == EPISODE_KEYS for e in episodes)
+    assert {e["space"] for e in episodes} == set(spaces)
+    assert all(e["ood_distance"] == 0 for e in episodes if e["split"] == "id")
+    assert all(e["ood_distance"] > 0 for e in episodes if e["split"] == "ood")
+    assert [r["label"] for r in results["summary"]] == list(spaces)
+    for name in results["figures"].values():
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    report = (out / "report.md").read_text()
+    assert "![binned](binned.png)" in report and "![heatmaps](heatmaps.png)" in report
+    assert "not a best case" in report and results["command"] in report
+    # The one-screen summary names every space and the report.
+    assert all(s in stdout for s in spaces) and "report.md" in stdout
+    return results
+
+
+def test_train_py_mlp_smoke(tmp_path):
+    out, stdout = _train(tmp_path, "--policy", "mlp")
+    _check_run(out, stdout, "mlp", ("P", "T1", "T2"))
+
+
+@pytest.mark.slow
+def test_train_py_diffusion_smoke(tmp_path):
+    out, stdout = _train(tmp_path, "--policy", "diffusion", "--spaces", "P,T2")
+    results = _check_run(out, stdout, "diffusion", ("P", "T2"))
+    assert results["config"]["train"]["policy"]["type"] == "diffusion"
