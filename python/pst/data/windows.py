@@ -9,7 +9,9 @@ peeking at the future"; the actions executed from step t on are chunk entries
 
 Near the episode edges the window is padded as Chi et al. pad it: steps before the start
 repeat the first observation and action, steps after the end repeat the last action (the
-demonstrator "stays").
+demonstrator "stays"). Unlike Chi et al.'s sampler, which drops the last steps of an episode
+whose chunk would run more than `n_action_steps - 1` past its end, every step is a sample here,
+so one rule serves every policy and the end of a demonstration (holding still) is learnt too.
 
 The problem space is applied to the whole dataset in one batched call each for inputs and
 targets, so its cost is paid once per training run rather than per batch.
