@@ -16,7 +16,8 @@ from metaworld.envs.sawyer_pick_place_v3 import SawyerPickPlaceEnvV3
 import pst.envs  # noqa: F401  (registers the ids)
 from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv
 from pst.envs.metaworld import assembly, pickplace
-from pst.envs.metaworld.common import HAND_QUAT_DEFAULT, quat_mul, quat_of_yaw, yaw_of_quat
+from pst.envs.metaworld.common import HAND_QUAT_DEFAULT
+from pst.transforms.rotations import quat_mul, quat_of_yaw, yaw_of_quat
 from pst.envs.metaworld.pickplace import _CubePickPlaceSim
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from pst import _native
 from pst.transforms.observation import Observation
+from pst.transforms.rotations import positive_w, quat_conj, quat_mul, quat_of_yaw, wrap_angle, yaw_of_quat
 
 Kind = Literal["P", "T1", "T2"]
 Dim = Literal[2, 3]
@@ -29,51 +30,6 @@ _QUAT_TOL = 1e-3
 _MIN_PRED_QUAT_NORM = 1e-6
 """Predicted quaternions are normalised before use; below this norm no rotation can be read off."""
 _NAME_FIELDS = ("entity_names", "target_names", "extra_names", "action_extra_names")
-
-
-def _wrap_angle(a: np.ndarray) -> np.ndarray:
-    """Angles `(...)` in radians wrapped to (-π, π]."""
-    return math.pi - np.mod(math.pi - a, 2.0 * math.pi)
-
-
-def _canonical_quat(q: np.ndarray) -> np.ndarray:
-    """`(..., 4)` unit quaternions flipped to the hemisphere `qw >= 0` (the same rotation)."""
-    return np.where(q[..., :1] < 0.0, -q, q)
-
-
-def _quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product `p ⊗ q` of `(..., 4)` quaternions `w, x, y, z`."""
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack(
-        (
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ),
-        axis=-1,
-    )
-
-
-def _quat_conj(q: np.ndarray) -> np.ndarray:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _yaw_of_quat(q: np.ndarray) -> np.ndarray:
-    """`(...)` heading in radians of the rotated x axis in the world xy plane, for `(..., 4)` quaternions.
-
-    For a pure rotation about z by α this is α; for a tilted one it is still well defined
-    unless the x axis points straight up or down (then 0).
-    """
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    return np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
-
-
-def _quat_of_yaw(yaw: np.ndarray) -> np.ndarray:
-    """`(..., 4)` quaternions of the rotations about world z by `yaw (...)` radians."""
-    zeros = np.zeros_like(yaw)
-    return np.stack((np.cos(0.5 * yaw), zeros, zeros, np.sin(0.5 * yaw)), axis=-1)
 
 
 def _check_array(name: str, a: Any, shape: tuple[int | None, ...], expected: str) -> np.ndarray:
@@ -310,7 +266,7 @@ class ProblemSpace:
         elif self.frame == "translation":
             f[:, 3:] = (1.0, 0.0, 0.0, 0.0)
         else:
-            f[:, 3:] = _quat_of_yaw(_yaw_of_quat(ee_now[:, 3:]))
+            f[:, 3:] = quat_of_yaw(yaw_of_quat(ee_now[:, 3:]))
         return f
 
     # ---- observations ------------------------------------------------------------------
@@ -434,8 +390,8 @@ class ProblemSpace:
         move = getattr(_native, f"{group}_{kind}_{direction}_frame")
         out[..., :d] = move(frame, np.ascontiguousarray(a[..., :d]))
         if self.frame == "yaw":
-            yaw = _yaw_of_quat(ee_now[:, 3:])[:, None]
-            out[..., 3] = _wrap_angle(a[..., 3] + yaw if inverse else a[..., 3] - yaw)
+            yaw = yaw_of_quat(ee_now[:, 3:])[:, None]
+            out[..., 3] = wrap_angle(a[..., 3] + yaw if inverse else a[..., 3] - yaw)
         elif self.frame == "full" and d == 3:
             if self.action == "velocity":
                 out[..., 3:6] = move(frame, np.ascontiguousarray(a[..., 3:6]))
@@ -443,19 +399,19 @@ class ProblemSpace:
                 # A delta rotation q_d acts in the world (new = q_d ⊗ q_ee), so in the frame it
                 # is conjugated: q_fᶜ ⊗ q_d ⊗ q_f.
                 qf = frame[:, None, 3:]
-                left, right = (qf, _quat_conj(qf)) if inverse else (_quat_conj(qf), qf)
-                out[..., 3:7] = _canonical_quat(_quat_mul(_quat_mul(left, a[..., 3:7]), right))
+                left, right = (qf, quat_conj(qf)) if inverse else (quat_conj(qf), qf)
+                out[..., 3:7] = positive_w(quat_mul(quat_mul(left, a[..., 3:7]), right))
         return out
 
     def _canonicalise_command(self, out: np.ndarray) -> None:
         """Under P, bring the angles and quaternions of `out (B, T_A, D_a)` to the canonical form
         the transformed kinds produce: wrapped absolute angles, qw >= 0."""
         if self.frame == "yaw":
-            out[..., 3] = _wrap_angle(out[..., 3])
+            out[..., 3] = wrap_angle(out[..., 3])
         elif self.frame == "full" and self.dim == 2 and self.action == "absolute":
-            out[..., 2] = _wrap_angle(out[..., 2])
+            out[..., 2] = wrap_angle(out[..., 2])
         elif self.frame == "full" and self.dim == 3 and self.action != "velocity":
-            out[..., 3:7] = _canonical_quat(out[..., 3:7])
+            out[..., 3:7] = positive_w(out[..., 3:7])
 
     # ---- serialisation -----------------------------------------------------------------
 

@@ -47,13 +47,9 @@ from pst.envs.metaworld.common import (
     OBJ_QPOS,
     REACH_RADIUS,
     MetaWorldEnv,
-    canonical_quat,
     observation_space,
-    quat_mul,
-    quat_of_yaw,
-    wrap_angle,
-    yaw_of_quat,
 )
+from pst.transforms.rotations import canonical_quat, quat_mul, quat_of_yaw, yaw_of_quat
 
 PEG_TOP = np.array([0.1, 0.8, 0.1])
 """The peg's top in metres (Meta-World's default goal); the peg is a 2 cm-radius cylinder below it."""

@@ -46,47 +46,6 @@ POSITION_BOUND = 5.0
 bound only has to hold objects that fall off it)."""
 
 
-def quat_of_yaw(yaw: np.ndarray | float) -> np.ndarray:
-    """`(..., 4)` quaternions `w, x, y, z` of rotations about world z by `yaw (...)` radians."""
-    yaw = np.asarray(yaw, dtype=np.float64)
-    zeros = np.zeros_like(yaw)
-    return np.stack((np.cos(0.5 * yaw), zeros, zeros, np.sin(0.5 * yaw)), axis=-1)
-
-
-def quat_mul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product `p ⊗ q` of `(..., 4)` quaternions `w, x, y, z`."""
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack(
-        (
-            pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ),
-        axis=-1,
-    )
-
-
-def yaw_of_quat(q: np.ndarray) -> np.ndarray:
-    """`(...)` heading in radians (-π, π] of the rotated x axis in the world xy plane, for
-    `(..., 4)` quaternions `w, x, y, z`; α for a pure rotation about z by α."""
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=np.float64), -1, 0)
-    return np.arctan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
-
-
-def canonical_quat(q: np.ndarray) -> np.ndarray:
-    """`(..., 4)` quaternions normalised and flipped to `qw >= 0` (pst's convention)."""
-    q = np.asarray(q, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., :1] < 0.0, -q, q)
-
-
-def wrap_angle(a: np.ndarray | float) -> np.ndarray:
-    """Angles in radians wrapped to (-π, π]."""
-    return math.pi - np.mod(math.pi - np.asarray(a, dtype=np.float64), 2.0 * math.pi)
-
-
 def observation_space(n_entities: int, n_targets: int, n_extras: int) -> spaces.Dict:
     """The structured observation space: keys `ee (7,)`, `entities (K, 7)`, `targets (F, 3)`,
     `extras (E,)`, laid out as `pst.transforms.Observation` (positions in metres, quaternions

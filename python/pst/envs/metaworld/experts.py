@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from pst.envs.metaworld.assembly import ALPHA_LIMIT, GRASP_OFFSET, HANDLE_TO_RING
-from pst.envs.metaworld.common import yaw_of_quat
+from pst.transforms.rotations import yaw_of_quat
 from pst.transforms.observation import Observation
 
 GAIN = 10.0

@@ -33,9 +33,9 @@ from pst.envs.metaworld.common import (
     OBJ_QPOS,
     REACH_RADIUS,
     MetaWorldEnv,
-    canonical_quat,
     observation_space,
 )
+from pst.transforms.rotations import canonical_quat
 
 GOAL = np.array([0.1, 0.8, 0.2])
 """The fixed goal in metres (Meta-World's default `goal`)."""
