@@ -60,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
                    help="torch device; auto uses CUDA when available (default: %(default)s)")  # fmt: skip
     p.add_argument("--out", type=Path, default=None,
-                   help="run directory (default: runs/<env>-<policy>-<time>); the same --out resumes a run")  # fmt: skip
+                   help="run directory (default: runs/<env>-<policy>-<time>); "
+                        "the same --out resumes a run")  # fmt: skip
     p.add_argument("--profile", default="default", choices=PROFILES,
                    help="default: a quick profile for a 2-core CPU; paper: the paper's hyperparameters, "
                         "epochs and seed counts (default: %(default)s)")  # fmt: skip

@@ -16,14 +16,12 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
-
 from pst.eval.rollout import rollout
 from pst.eval.sets import make_eval_sets
+from pst.policies import MLPConfig
 from pst.tasks import get_task
 from pst.train import Agent, TrainConfig, train
-from pst.policies import MLPConfig
 
 
 class TimedSpace:

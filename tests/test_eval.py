@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-
 from pst.eval.binning import across_seeds, assign_bins, bin_centres, binned_stats, ood_bin_edges
 from pst.eval.heatmap import interpolate_grid, mean_per_start, square_extent
 from pst.eval.report import EPISODE_KEYS, episode_records, summary, variants, write_report
@@ -342,6 +341,7 @@ def test_one_seed_summary_has_null_std_and_says_so():
     sets = make_eval_sets(task, 4, 6, seed=0)
     records = [r for r in _fake_records(task, sets) if r["seed"] == 0]
     rows = summary(records)
-    assert all(row[split][m]["std"] is None for row in rows for split in ("id", "ood") for m in ("final_reward", "success"))
+    stds = [row[split][m]["std"] for row in rows for split in ("id", "ood") for m in ("final_reward", "success")]
+    assert stds and all(s is None for s in stds)
     json.dumps(rows, allow_nan=False)  # strict JSON
     assert "(1 seed)" in summary_markdown(rows)

@@ -8,7 +8,6 @@ import json
 
 import numpy as np
 import pytest
-
 from pst import pipeline
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
@@ -38,8 +37,9 @@ class ReachTask(Task):
                     init=("x", "y", "theta"), dt=0.1)  # fmt: skip
 
     def problem_space(self, kind, lam, history, chunk):
-        return ProblemSpace(kind=kind, dim=2, frame="translation", action="absolute", entity_names=("marker",), target_names=("origin",),
-                            lam=lam if kind == "T2" else None, history=history, chunk=chunk)  # fmt: skip
+        return ProblemSpace(kind=kind, dim=2, frame="translation", action="absolute", entity_names=("marker",),
+                            target_names=("origin",), lam=lam if kind == "T2" else None, history=history,
+                            chunk=chunk)  # fmt: skip
 
     def sample_initial_states(self, split, n, seed):
         rng = np.random.default_rng(seed)

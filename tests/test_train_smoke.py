@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from pst.eval.report import EPISODE_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]

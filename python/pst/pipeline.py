@@ -67,7 +67,7 @@ class QuickProfile:
 
 
 QUICK: dict[PolicyKind, QuickProfile] = {
-    "mlp": QuickProfile(epochs=40, batch_size=256, seeds=3),
+    "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3),
     # A 9 M-parameter transformer: on 2 CPU cores one optimiser step of 256 samples takes seconds
     # and one DDIM step on 500 starts about 2 s, so this profile is a preview of the pipeline,
     # not a reproduction; `--profile paper --device cuda` is the real experiment.
@@ -179,10 +179,8 @@ def make_run_config(
         quick = QUICK[policy]
         train = dataclasses.replace(train, epochs=quick.epochs, batch_size=quick.batch_size)
         if quick.num_inference_steps is not None:
-            train = dataclasses.replace(
-                train,
-                policy=dataclasses.replace(train.policy, num_inference_steps=quick.num_inference_steps, sampler=quick.sampler),
-            )
+            sampling = {"num_inference_steps": quick.num_inference_steps, "sampler": quick.sampler}
+            train = dataclasses.replace(train, policy=dataclasses.replace(train.policy, **sampling))
         n_seeds, n_demos = quick.seeds, quick.demos or task.n_demos
         n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
     if epochs is not None:
@@ -256,14 +254,15 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
 
 def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
     """Store run_config.json in a new run directory; refuse to resume one made with another
-    configuration. The device is not part of a run's identity: a run may resume elsewhere."""
+    configuration. Where it runs (device, dataset cache folder) is not part of a run's identity."""
     path = run_dir / "run_config.json"
     mine = json.loads(json.dumps(cfg.to_dict()))  # tuples as lists, as read back
     if not path.exists():
         write_json_atomic(path, mine)
         return
     stored = json.loads(path.read_text())
-    diff = sorted(k for k in set(stored) | set(mine) if k != "device" and stored.get(k) != mine.get(k))
+    where = ("device", "data_dir")
+    diff = sorted(k for k in set(stored) | set(mine) if k not in where and stored.get(k) != mine.get(k))
     if diff:
         raise ValueError(
             f"out: {run_dir} holds a run with another configuration (differs in {', '.join(diff)}); use another --out"
@@ -352,7 +351,8 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
         "dataset": str(dataset_path(cfg)),
         "summary": summary(records),
         "timings": timings,
-        "timings_note": "wall seconds per phase of the invocation that wrote this file; a resumed run counts only what it did",
+        "timings_note": "wall seconds per phase of the invocation that wrote this file; "
+        "a resumed run counts only what it did",
         "episodes": records,
     }
     results["figures"] = write_report(run_dir, results, records, task, sets, cfg.n_ood_bins)
@@ -373,7 +373,8 @@ def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
         cells = []
         for split in ("id", "ood"):
             s = r[split]["final_reward"]
-            cells.append("n/a" if s["mean"] is None else f"{s['mean']:.2f}" + ("" if s["std"] is None else f" ± {s['std']:.2f}"))
+            text = "n/a" if s["mean"] is None else f"{s['mean']:.2f}"
+            cells.append(text if s["std"] is None else f"{text} ± {s['std']:.2f}")
         succ = r["ood"]["success"]["mean"]
         lines.append(f"{r['label']:<{width}}{len(r['seeds']):>6}  {cells[0]:>18}  {cells[1]:>18}  {succ:>12.2f}")
     lines.append(f"report: {Path(run_dir) / 'report.md'}")

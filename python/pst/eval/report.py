@@ -219,7 +219,8 @@ def _fmt(stat: dict[str, float | None], digits: int) -> str:
 def summary_markdown(rows: list[dict[str, Any]]) -> str:
     """The summary as a Markdown table: per space, ID and OOD final reward, success, progress."""
     lines = [
-        "| space | seeds | ID final reward | OOD final reward | ID success | OOD success | ID progress | OOD progress |",
+        "| space | seeds | ID final reward | OOD final reward | ID success | OOD success | ID progress "
+        "| OOD progress |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
@@ -275,7 +276,12 @@ def render_report(results: dict[str, Any], figures: dict[str, str]) -> str:
 
 
 def write_report(
-    run_dir: str | os.PathLike, results: dict[str, Any], records: list[dict], task: Task, sets: EvalSets, n_ood_bins: int
+    run_dir: str | os.PathLike,
+    results: dict[str, Any],
+    records: list[dict],
+    task: Task,
+    sets: EvalSets,
+    n_ood_bins: int,
 ) -> dict[str, str]:
     """Write the figures and report.md into `run_dir`; returns the figure file names by kind."""
     run_dir = Path(run_dir)
