@@ -53,17 +53,25 @@ def main() -> None:
     p.add_argument("--sequential", type=int, default=4, help="episodes of the one-at-a-time baseline")
     p.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch intra-op threads")
     p.add_argument("--space", default="T2", choices=("P", "T1", "T2"), help="problem space of the MLP")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="evaluate this trained checkpoint (e.g. runs/.../train/T2/seed0/last.pt) instead of "
+                        "briefly training one")  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(args.threads)
 
     task = get_task("rust-pusht")
     sets = make_eval_sets(task, task.n_eval_id, task.n_eval_ood, seed=1000)
-    space = task.problem_space(args.space, task.default_lam if args.space == "T2" else None, 1, 1)
-    with tempfile.TemporaryDirectory() as tmp:
-        episodes = task.collect_demos(args.demos, seed=0)
-        cfg = TrainConfig(policy=MLPConfig(), epochs=args.epochs, batch_size=256)
-        result = train(cfg, episodes, space, Path(tmp), seed=0, device="cpu", progress=False)
-        agent = Agent.from_checkpoint(result.checkpoint, device="cpu")
+    if args.checkpoint is not None:
+        agent = Agent.from_checkpoint(args.checkpoint, device="cpu")
+        trained = f"checkpoint {args.checkpoint}"
+    else:
+        space = task.problem_space(args.space, task.default_lam if args.space == "T2" else None, 1, 1)
+        with tempfile.TemporaryDirectory() as tmp:
+            episodes = task.collect_demos(args.demos, seed=0)
+            cfg = TrainConfig(policy=MLPConfig(), epochs=args.epochs, batch_size=256)
+            result = train(cfg, episodes, space, Path(tmp), seed=0, device="cpu", progress=False)
+            agent = Agent.from_checkpoint(result.checkpoint, device="cpu")
+        trained = f"{args.epochs} epochs on {args.demos} demos"
     agent.space = TimedSpace(agent.space)
 
     n = len(sets.inits)
@@ -84,7 +92,7 @@ def main() -> None:
         one.close()
     seq = (time.perf_counter() - t0) / args.sequential * n
 
-    print(f"rust-pusht, MLP 5x512 in {args.space} ({args.epochs} epochs on {args.demos} demos), "
+    print(f"rust-pusht, MLP 5x512 in {agent.space.kind} ({trained}), "
           f"{n} episodes x {task.horizon} steps, torch threads {torch.get_num_threads()}")  # fmt: skip
     print(f"  batched (all {n} at once)   {wall:8.2f} s   {n * task.horizon / wall:9.0f} env-steps/s")
     print(f"    env stepping              {res.seconds['env']:8.2f} s   {res.seconds['env'] / wall:6.1%}")
