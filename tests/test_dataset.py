@@ -218,3 +218,21 @@ def test_newer_format_is_refused(tmp_path, monkeypatch):
 def test_missing_file_is_file_not_found(tmp_path):
     with pytest.raises(FileNotFoundError):
         read_dataset(tmp_path / "nope.mcap")
+
+
+@pytest.mark.parametrize(
+    "layout",
+    [
+        Layout("SE2", ("block",), (), (), ("x", "y"), ("x", "y", "theta"), 0.1),
+        Layout("SE3", (), (), (), ("x", "y", "z"), ("x",), 0.1),
+    ],
+    ids=["no-targets", "no-entities-targets-extras"],
+)
+def test_empty_groups_round_trip(tmp_path, layout):
+    """Regression: a layout without targets wrote fine but read back targets of shape (T, 0)."""
+    rng = np.random.default_rng(3)
+    episodes = [_random_episode(rng, layout, T) for T in (1, 4)]
+    path = write_dataset(tmp_path / "empty.mcap", episodes, layout=layout, task="t", params={}, seed=0, source="test")
+    back = read_dataset(path).episodes
+    for a, b in zip(episodes, back):
+        _assert_same(a, b)

@@ -214,6 +214,9 @@ def _checked(value: Any, shape: tuple[int, ...], where: str, expected: str) -> n
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{where}: expected a float array of shape {expected}") from err
+    if array.size == 0 and array.shape == shape[: array.ndim] and 0 in shape:
+        # JSON keeps no trailing length of an empty list: T steps of no targets read as (T, 0).
+        array = array.reshape(shape)
     if array.shape != shape:
         raise ValueError(f"{where}: expected shape {expected} = {shape}, got {array.shape}")
     if not np.isfinite(array).all():
