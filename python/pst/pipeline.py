@@ -27,7 +27,7 @@ from typing import Any, Literal
 import numpy as np
 import torch
 
-from pst.eval._io import write_json_atomic
+from pst.fileio import write_json_atomic
 from pst.eval.report import episode_records, summary, write_report
 from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets

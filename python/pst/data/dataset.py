@@ -31,7 +31,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import secrets
 import zlib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -45,6 +44,7 @@ from mcap.writer import MCAP0_MAGIC, CompressionType, Writer
 
 from pst import __version__
 from pst.data.episode import Episode
+from pst.fileio import write_atomic
 from pst.transforms.observation import Observation
 
 FORMAT_VERSION = 1
@@ -291,19 +291,8 @@ def write_dataset(
         **{f"{key}_names": json.dumps(list(getattr(layout, field))) for field, key in _NAME_KEYS},
     }
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Opened by name (not mkstemp) so that the file gets the umask's permissions, not 0600.
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-    try:
-        with open(tmp, "xb") as stream:
-            _write_mcap(stream, checked, [(bool(e.success), dict(e.meta)) for e in episodes], layout, record)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-    return path
+    episode_summaries = [(bool(e.success), dict(e.meta)) for e in episodes]
+    return write_atomic(path, lambda stream: _write_mcap(stream, checked, episode_summaries, layout, record))
 
 
 def _write_mcap(

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from scipy.interpolate import griddata
 
-from pst.eval._io import save_figure
+from pst.fileio import save_figure
 from pst.tasks.base import Task
 
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from pst.eval._io import save_figure, write_text_atomic
+from pst.fileio import save_figure, write_text_atomic
 from pst.eval.binning import across_seeds, assign_bins, bin_centres, binned_stats, ood_bin_edges
 from pst.eval.heatmap import mean_per_start, plot_heatmaps
 from pst.eval.rollout import RolloutResult

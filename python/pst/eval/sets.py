@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pst.eval._io import write_atomic
+from pst.fileio import write_atomic
 from pst.tasks.base import Task
 
 

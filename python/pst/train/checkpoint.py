@@ -25,12 +25,13 @@ from __future__ import annotations
 import json
 import os
 import platform
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from pst.fileio import write_atomic
 
 CHECKPOINT_FORMAT = 1
 
@@ -47,25 +48,9 @@ def versions() -> dict[str, str]:
     }
 
 
-def _atomic_write(path: Path, write) -> None:
-    """Write through `write(file)` into a temporary file in `path`'s folder, then rename it
-    over `path`: a reader (or a run killed mid-write) never sees a partial file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def save_checkpoint(state: dict[str, Any], path: str | os.PathLike) -> None:
     """`torch.save` `state` to `path` atomically."""
-    _atomic_write(Path(path), lambda f: torch.save(state, f))
+    write_atomic(path, lambda f: torch.save(state, f))
 
 
 def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict[str, Any]:
@@ -81,4 +66,4 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
 
 def write_json(obj: Any, path: str | os.PathLike) -> None:
     """Indented JSON, written atomically."""
-    _atomic_write(Path(path), lambda f: f.write((json.dumps(obj, indent=2) + "\n").encode()))
+    write_atomic(path, lambda f: f.write((json.dumps(obj, indent=2) + "\n").encode()))

@@ -1,4 +1,4 @@
-"""Atomic file writes for everything the evaluation puts into a run directory."""
+"""Atomic file writes: every dataset, checkpoint and result file goes through `write_atomic`."""
 
 from __future__ import annotations
 
