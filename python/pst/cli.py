@@ -34,18 +34,15 @@ def _add_collect(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _run_collect(args: argparse.Namespace) -> int:
-    from pst.data.dataset import write_dataset
+    from pst.data.demos import collect_demos
     from pst.tasks import get_task
 
     task = get_task(args.env)
     n = task.n_demos if args.demos is None else args.demos
     if n < 1:
         raise ValueError(f"--demos: expected at least 1, got {n}")
-    episodes = task.collect_demos(n, args.seed)
-    path = write_dataset(
-        args.out, episodes, layout=task.layout, task=task.name, params=task.params(), seed=args.seed,
-        source="scripted expert",
-    )
+    episodes = collect_demos(task, n, args.seed, args.out)
+    path = Path(args.out)
     lengths = np.array([len(e) for e in episodes])
     successes = np.array([e.success for e in episodes])
     print(

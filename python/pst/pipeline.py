@@ -223,33 +223,18 @@ def dataset_path(cfg: RunConfig) -> Path:
 def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
     """The run's expert demonstrations: read from the cache if there, else collected and cached.
 
-    A cached file must come from the same task, count and seed; anything else raises ValueError.
+    A cached file must come from the same task, count, seed and task parameters; anything else
+    raises ValueError.
     """
-    from pst.data.dataset import read_dataset, write_dataset
+    from pst.data.demos import collect_demos, load_demos
 
     path = dataset_path(cfg)
     if path.exists():
-        data = read_dataset(path)
-        meta = data.metadata
-        found = (meta.task, len(data.episodes), meta.seed)
-        if found != (cfg.env, cfg.demos, cfg.demo_seed):
-            raise ValueError(
-                f"path: {path} holds (task, demos, seed) = {found}, not {(cfg.env, cfg.demos, cfg.demo_seed)}"
-            )
-        log(f"collect: reusing {len(data.episodes)} demonstrations from {path}")
-        return data.episodes
+        episodes = load_demos(task, cfg.demos, cfg.demo_seed, path)
+        log(f"collect: reusing {len(episodes)} demonstrations from {path}")
+        return episodes
     log(f"collect: {cfg.demos} expert demonstrations (seed {cfg.demo_seed}) -> {path}")
-    episodes = task.collect_demos(cfg.demos, cfg.demo_seed)
-    write_dataset(
-        path,
-        episodes,
-        layout=task.layout,
-        task=task.name,
-        params=task.params(),
-        seed=cfg.demo_seed,
-        source="scripted expert",
-    )
-    return episodes
+    return collect_demos(task, cfg.demos, cfg.demo_seed, path)
 
 
 def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
