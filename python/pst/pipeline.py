@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import torch
 
 from pst.fileio import write_json_atomic
 from pst.eval.report import episode_records, summary, write_report
@@ -281,10 +280,6 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
     task = task if task is not None else get_task(cfg.env)
     if task.name != cfg.env:
         raise ValueError(f"task: named {task.name!r}, but the run's env is {cfg.env!r}")
-    # With L2 weight decay, weights and Adam moments drift into float32 denormals over the
-    # epochs; on x86 CPUs each denormal operation is slow: measured here, an MLP step went from
-    # 31 ms to 134 ms by epoch 90. Flushing them to zero changes nothing a policy can express.
-    torch.set_flush_denormal(True)
     run_dir = Path(out)
     run_dir.mkdir(parents=True, exist_ok=True)
     _check_resumable(run_dir, cfg)

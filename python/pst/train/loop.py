@@ -135,6 +135,10 @@ def train(
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, json_path = out_dir / CHECKPOINT_NAME, out_dir / RUN_JSON_NAME
     seed_everything(seed)
+    # With L2 weight decay, weights and Adam moments drift into float32 denormals over the
+    # epochs, and each denormal operation is slow on x86 CPUs: measured here, an MLP step went
+    # from 31 ms to 134 ms by epoch 90. Flushing them to zero changes nothing a policy can express.
+    torch.set_flush_denormal(True)
 
     t0 = time.perf_counter()
     data = make_dataset(episodes, space)
