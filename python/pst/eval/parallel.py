@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import sys
 import traceback
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -72,6 +73,11 @@ class ProcessBatchEnv:
         options: one reset-options dict per env.
         n_workers: worker processes; default one per CPU core available, at most `N`.
 
+    While the workers live, the parent's torch (if imported) runs on the cores they leave,
+    at least one thread: its idle intra-op threads spin and, with the workers on every core,
+    oversubscribe them (measured on 2 cores, 8 Assembly envs: policy inference 5-7 s per
+    300-step rollout with torch's 2 threads, 0.4-0.6 s with 1). `close()` restores the count.
+
     Use as a context manager or call `close()`: workers are daemonic but hold simulators.
     """
 
@@ -84,6 +90,11 @@ class ProcessBatchEnv:
             raise ValueError(f"n_workers: expected an int >= 1, got {n_workers!r}")
         self.num_envs = len(options)
         n_workers = min(n_workers, self.num_envs)
+        torch = sys.modules.get("torch")
+        self._torch_threads: int | None = None
+        if torch is not None:
+            self._torch_threads = torch.get_num_threads()
+            torch.set_num_threads(max(1, len(os.sched_getaffinity(0)) - n_workers))
         bounds = np.linspace(0, self.num_envs, n_workers + 1).round().astype(int)
         self._slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         ctx = mp.get_context("spawn")
@@ -155,6 +166,9 @@ class ProcessBatchEnv:
         for conn in self._conns:
             conn.close()
         self._conns, self._procs = [], []
+        if self._torch_threads is not None:
+            sys.modules["torch"].set_num_threads(self._torch_threads)
+            self._torch_threads = None
 
     def __enter__(self) -> "ProcessBatchEnv":
         return self

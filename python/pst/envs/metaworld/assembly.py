@@ -46,6 +46,7 @@ from pst.envs.metaworld.common import (
     HAND_QUAT_DEFAULT,
     OBJ_QPOS,
     REACH_RADIUS,
+    CompiledOnce,
     MetaWorldEnv,
     observation_space,
 )
@@ -116,6 +117,10 @@ def valid_start(pose: np.ndarray) -> np.ndarray:
     return clear_of_peg(pose) & (ring_position(pose)[..., 1] >= RING_MIN_Y) & (np.hypot(*grasp) <= REACH_RADIUS)
 
 
+class _AssemblySim(CompiledOnce, SawyerNutAssemblyEnvV3):
+    """The stock env, its model compiled once per process."""
+
+
 class MetaWorldAssemblyEnv(MetaWorldEnv):
     """Pick the tool up by its handle and drop the ring over the peg;
     `reset(options={"object_pose": (x, y, yaw)})` places the tool exactly (handle centre `x, y`
@@ -144,7 +149,7 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
         self.observation_space = observation_space(n_entities=1, n_targets=1, n_extras=1)
 
     def _make_sim(self, render_mode: str | None) -> SawyerNutAssemblyEnvV3:
-        return SawyerNutAssemblyEnvV3(render_mode=render_mode)
+        return _AssemblySim(render_mode=render_mode)
 
     def _check_pose(self, pose: np.ndarray) -> None:
         if np.any(pose[:2] < OOD_LOW) or np.any(pose[:2] > OOD_HIGH):

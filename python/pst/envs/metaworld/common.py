@@ -11,6 +11,7 @@ start lies near the goal.
 from __future__ import annotations
 
 import abc
+import copy
 import math
 from typing import Any
 
@@ -44,6 +45,26 @@ docs/METAWORLD.md). Starts whose grasp point lies farther are refused and never 
 POSITION_BOUND = 5.0
 """Bound in metres of every position in the observation space (the table is ~1 m wide; the
 bound only has to hold objects that fall off it)."""
+
+
+_COMPILED: dict[tuple, mujoco.MjModel] = {}
+
+
+class CompiledOnce:
+    """Mixin for a stock Meta-World env class (put it first in the bases): its MuJoCo model is
+    compiled once per process and each instance gets a copy of it.
+
+    Compiling is 95% of making an env (about 0.13 s; a copy takes 15 ms), and an evaluation
+    makes one env per start in its worker processes. Each instance owns its copy, so envs may
+    edit their model (goal sites, the peg) without affecting one another.
+    """
+
+    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        key = (type(self), self.fullpath, self.width, self.height)
+        if key not in _COMPILED:
+            _COMPILED[key], _ = super()._initialize_simulation()  # type: ignore[misc]
+        model = copy.copy(_COMPILED[key])
+        return model, mujoco.MjData(model)
 
 
 def observation_space(n_entities: int, n_targets: int, n_extras: int) -> spaces.Dict:

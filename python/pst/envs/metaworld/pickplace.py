@@ -32,6 +32,7 @@ from pst.envs.metaworld.common import (
     HAND_QUAT_DEFAULT,
     OBJ_QPOS,
     REACH_RADIUS,
+    CompiledOnce,
     MetaWorldEnv,
     observation_space,
 )
@@ -62,7 +63,7 @@ def within_reach(pose: np.ndarray) -> np.ndarray:
     return np.hypot(pose[..., 0] - 0.005, pose[..., 1]) <= REACH_RADIUS
 
 
-class _CubePickPlaceSim(SawyerPickPlaceEnvV3):
+class _CubeModel(SawyerPickPlaceEnvV3):
     """The stock env with the cylinder swapped for a cube when the model is compiled."""
 
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -74,6 +75,10 @@ class _CubePickPlaceSim(SawyerPickPlaceEnvV3):
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
         return model, mujoco.MjData(model)
+
+
+class _CubePickPlaceSim(CompiledOnce, _CubeModel):
+    """`_CubeModel`, compiled once per process."""
 
 
 class MetaWorldPickPlaceEnv(MetaWorldEnv):
