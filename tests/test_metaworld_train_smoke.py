@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from pst.eval.report import EPISODE_KEYS
+from pst.pipeline import make_run_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,3 +36,29 @@ def test_train_py_runs_end_to_end(tmp_path, env):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
     assert (out / "report.md").exists()
     assert list((tmp_path / "data").glob(f"{env}-3-*.mcap"))
+
+
+# The paper's appendix tables for the two Meta-World tasks: MLP (batch, epochs), Diffusion
+# Policy (T_A,p, T_A,e, epochs, attention dropout), and the task table (demos, λ).
+PAPER = {
+    "metaworld-pickplace": {"mlp": (512, 600), "diffusion": (10, 8, 5010, 0.3), "demos": 100, "lam": 0.1},
+    "metaworld-assembly": {"mlp": (512, 600), "diffusion": (10, 8, 1800, 0.3), "demos": 200, "lam": 0.2},
+}
+
+
+@pytest.mark.parametrize("env", sorted(PAPER))
+def test_paper_profile_resolves_to_the_papers_numbers(env):
+    want = PAPER[env]
+    mlp = make_run_config(env, "mlp", "paper")
+    assert (mlp.train.batch_size, mlp.train.epochs) == want["mlp"]
+    assert (mlp.train.policy.hidden_layers, mlp.train.policy.hidden_dim, mlp.train.policy.dropout) == (5, 512, 0.05)
+    assert (mlp.train.policy.lr, mlp.train.policy.weight_decay) == (1e-3, 1e-5)
+    assert len(mlp.seeds) == 8
+    dp = make_run_config(env, "diffusion", "paper")
+    p = dp.train.policy
+    assert (p.chunk, p.n_action_steps, dp.train.epochs, p.attn_dropout) == want["diffusion"]
+    assert (p.history, p.n_layers, p.lr, dp.train.batch_size) == (2, 8, 1e-4, 256)
+    assert (p.sampler, p.num_inference_steps) == ("ddpm", 100)
+    assert len(dp.seeds) == 5
+    for cfg in (mlp, dp):
+        assert (cfg.demos, cfg.eval_id, cfg.eval_ood, cfg.lams) == (want["demos"], 100, 450, (want["lam"],))
