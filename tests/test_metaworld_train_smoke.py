@@ -61,3 +61,18 @@ def test_paper_profile_resolves_to_the_papers_numbers(env):
     assert len(dp.seeds) == 5
     for cfg in (mlp, dp):
         assert (cfg.demos, cfg.eval_id, cfg.eval_ood, cfg.lams) == (want["demos"], 100, 450, (want["lam"],))
+
+
+def test_quick_profile_of_assembly_trains_half_the_epochs():
+    from pst import pipeline
+
+    quick = pipeline.QUICK_TASK[("metaworld-assembly", "mlp")]
+    asm = make_run_config("metaworld-assembly", "mlp", "default")
+    assert (asm.train.epochs, asm.train.batch_size, len(asm.seeds)) == (quick.epochs, quick.batch_size, quick.seeds)
+    assert asm.train.epochs == pipeline.QUICK["mlp"].epochs // 2
+    # Only the training length differs: the network, demos and evaluation sets are the paper's.
+    paper = make_run_config("metaworld-assembly", "mlp", "paper")
+    assert asm.train.policy == paper.train.policy
+    assert (asm.demos, asm.eval_id, asm.eval_ood) == (200, 100, 450)
+    pick = make_run_config("metaworld-pickplace", "mlp", "default")
+    assert pick.train.epochs == pipeline.QUICK["mlp"].epochs

@@ -75,6 +75,14 @@ QUICK: dict[PolicyKind, QuickProfile] = {
     ),
 }
 
+QUICK_TASK: dict[tuple[str, PolicyKind], QuickProfile] = {
+    # Assembly's 200 demonstrations of ~150 steps are 30 k samples, 4x PickPlace's: 60 epochs took
+    # 2 s each on 2 cores (2 min per training, ~27 min for the job). 30 epochs are still 3600
+    # optimiser steps, twice what the quick profile gives PickPlace (1860).
+    ("metaworld-assembly", "mlp"): QuickProfile(epochs=30, batch_size=256, seeds=3),
+}
+"""Quick profiles of single tasks, in place of `QUICK[policy]` for `(env, policy)`."""
+
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -175,7 +183,7 @@ def make_run_config(
     if profile == "paper":
         n_seeds, n_demos = PAPER_SEEDS[policy], task.n_demos
     else:
-        quick = QUICK[policy]
+        quick = QUICK_TASK.get((env, policy), QUICK[policy])
         train = dataclasses.replace(train, epochs=quick.epochs, batch_size=quick.batch_size)
         if quick.num_inference_steps is not None:
             sampling = {"num_inference_steps": quick.num_inference_steps, "sampler": quick.sampler}
