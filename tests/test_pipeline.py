@@ -143,7 +143,7 @@ def test_profiles_resolve_to_the_paper_or_the_quick_values():
     dp = make_run_config("rust-pusht", "diffusion", "paper", task=task)
     assert dp.seeds == tuple(range(5)) and dp.train.epochs == 5010
     quick = make_run_config("rust-pusht", "mlp", "default", task=task)
-    q = pipeline.QUICK["mlp"]
+    q = pipeline.QUICK_TASK[("rust-pusht", "mlp")]
     assert (quick.train.epochs, quick.train.batch_size, len(quick.seeds)) == (q.epochs, q.batch_size, q.seeds)
     # The quick profile changes only training length and batch: the network is the paper's.
     assert quick.train.policy == paper.train.policy
