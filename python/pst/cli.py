@@ -85,7 +85,20 @@ def _add_info(subparsers: argparse._SubParsersAction) -> None:
         description="Read an MCAP dataset (checking every CRC) and print its metadata and one line per episode.",
     )
     p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
+    p.add_argument("--lam", type=_radii, default=None, metavar="λ[,λ...]",
+                   help="T2 radii to report the clipped share of demonstrated states for "
+                        "(default: the dataset task's λ)")  # fmt: skip
     p.set_defaults(run=_run_info)
+
+
+def _radii(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated radii, got {text!r}") from None
+    if not values or any(not np.isfinite(v) or v <= 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive radii, got {text!r}")
+    return values
 
 
 def _run_info(args: argparse.Namespace) -> int:
@@ -108,11 +121,38 @@ def _run_info(args: argparse.Namespace) -> int:
     successes = np.array([e.success for e in episodes])
     print(f"  {len(episodes)} episodes, {lengths.sum()} steps, success {successes.mean():.1%}, "
           f"mean length {lengths.mean():.1f}")
+    _print_locality(episodes, layout, args.lam if args.lam is not None else _task_lam(m.task))
     print(f"  {'episode':>7} {'length':>6} {'success':>7} {'final reward':>12}  init ({', '.join(layout.init)})")
     for i, e in enumerate(episodes):
         init = ", ".join(f"{v:.4g}" for v in e.init)
         print(f"  {i:>7} {len(e):>6} {str(e.success):>7} {e.rewards[-1]:>12.4g}  {init}")
     return 0
+
+
+def _task_lam(task: str) -> tuple[float, ...]:
+    from pst.tasks import get_task
+
+    return (float(get_task(task).default_lam),) if task in TASK_NAMES else ()
+
+
+def _print_locality(episodes, layout, lams: tuple[float, ...]) -> None:
+    """Percentiles of every entity's and target's distance from the EE, and the share beyond
+    each λ: the states whose position T2 would move onto its ball."""
+    from pst.transforms.locality import ee_distances
+    from pst.transforms.observation import Observation
+
+    fields = ("ee", "entities", "targets", "extras")
+    obs = Observation(*(np.concatenate([getattr(e.obs, f) for e in episodes]) for f in fields))
+    dist = ee_distances(obs, layout.entities, layout.targets)
+    cols = [f"beyond λ={lam:g}" for lam in lams]
+    width = max(len(n) for n in dist.names)
+    print("  distance from the EE over all steps (T2 clips what lies beyond λ):")
+    print(f"  {'':>{width}} {'p50':>8} {'p90':>8} {'p99':>8} {'max':>8}" + "".join(f"  {c}" for c in cols))
+    shares = [dist.beyond(lam) for lam in lams]
+    for i, name in enumerate(dist.names):
+        p50, p90, p99, top = np.percentile(dist.distances[:, i], [50, 90, 99, 100])
+        cells = "".join(f"  {100 * s[i]:>{len(c) - 1}.1f}%" for s, c in zip(shares, cols))
+        print(f"  {name:>{width}} {p50:>8.4g} {p90:>8.4g} {p99:>8.4g} {top:>8.4g}{cells}")
 
 
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_collect, _add_teleop, _add_info)
