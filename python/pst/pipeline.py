@@ -76,10 +76,9 @@ QUICK: dict[PolicyKind, QuickProfile] = {
 }
 
 QUICK_TASK: dict[tuple[str, PolicyKind], QuickProfile] = {
-    # PushT's 200 demonstrations are 11.4 k samples: 90 epochs are 4050 optimiser steps, ~80 s
-    # per training on 2 cores, so the nine trainings and the evaluation fit in ~13 minutes. P
-    # needs them most: its ID reward rose from about -50 to -38 px between 60 and 90 epochs in a
-    # single-seed curve (docs/RESULTS.md), while T1 and T2 had levelled off by 60.
+    # PushT's 200 demonstrations are 11.4 k samples: 90 epochs are 4050 optimiser steps, ~70 s
+    # per training on 2 cores; the whole job took 11 min 16 s. P needs them most: its ID reward
+    # went from -53 to -44 px (3 seeds) against 60 epochs, while T1's and T2's had levelled off.
     ("rust-pusht", "mlp"): QuickProfile(epochs=90, batch_size=256, seeds=3),
     # Assembly's 200 demonstrations of ~150 steps are 30 k samples, 4x PickPlace's: 60 epochs took
     # 2 s each on 2 cores (2 min per training, ~27 min for the job). 30 epochs are still 3600
