@@ -14,16 +14,10 @@ const N: usize = 1_000_000;
 const K: usize = 4;
 const REPEATS: usize = 9;
 
-/// A deterministic pseudo-random stream in [-1, 1).
-fn noise(seed: u64) -> impl FnMut() -> f64 {
-    let mut state = seed;
-    move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use common::noise;
 
 fn se3_rows(rows: usize, seed: u64) -> Vec<f64> {
     let mut r = noise(seed);

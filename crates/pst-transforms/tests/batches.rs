@@ -6,16 +6,9 @@ use pst_transforms::se2::Frame2;
 use pst_transforms::se3::{self, Frame3};
 use pst_transforms::{se2, Fault, TransformError, PARALLEL_MIN_ROWS};
 
-/// A deterministic pseudo-random stream in [-1, 1).
-fn noise(seed: u64) -> impl FnMut() -> f64 {
-    let mut state = seed;
-    move || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
-    }
-}
+mod common;
+
+use common::noise;
 
 fn se3_rows(rows: usize, seed: u64) -> Vec<f64> {
     let mut r = noise(seed);
