@@ -141,9 +141,7 @@ def _print_locality(episodes, layout, lams: tuple[float, ...]) -> None:
     from pst.transforms.locality import ee_distances
     from pst.transforms.observation import Observation
 
-    fields = ("ee", "entities", "targets", "extras")
-    obs = Observation(*(np.concatenate([getattr(e.obs, f) for e in episodes]) for f in fields))
-    dist = ee_distances(obs, layout.entities, layout.targets)
+    dist = ee_distances(Observation.concatenate([e.obs for e in episodes]), layout.entities, layout.targets)
     cols = [f"beyond λ={lam:g}" for lam in lams]
     width = max(len(n) for n in dist.names)
     print("  distance from the EE over all steps (T2 clips what lies beyond λ):")

@@ -31,8 +31,6 @@ from pst.transforms.observation import Observation
 if TYPE_CHECKING:
     from pst.transforms.problem_space import ProblemSpace
 
-_FIELDS = ("ee", "entities", "targets", "extras")
-
 
 @dataclass(frozen=True)
 class WindowIndex:
@@ -104,7 +102,7 @@ def gather_windows(episodes: Sequence[Episode], history: int, chunk: int) -> tup
         if ep.obs.ee.shape[0] != len(ep):
             raise ValueError(f"episodes[{i}]: obs has {ep.obs.ee.shape[0]} steps, actions {len(ep)}")
     try:
-        flat = Observation(*(np.concatenate([getattr(ep.obs, f) for ep in episodes]) for f in _FIELDS))
+        flat = Observation.concatenate([ep.obs for ep in episodes])
         actions = np.concatenate([ep.actions for ep in episodes])
     except ValueError as err:
         raise ValueError(f"episodes: observation or action shapes differ between episodes ({err})") from None

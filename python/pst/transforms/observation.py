@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+_FIELDS = ("ee", "entities", "targets", "extras")
 
 
 @dataclass(frozen=True)
@@ -30,6 +33,9 @@ class Observation:
     @staticmethod
     def stack(observations: "list[Observation]", axis: int = 0) -> "Observation":
         """Stack observations along a new leading axis (time or batch)."""
-        return Observation(
-            *(np.stack([getattr(o, f) for o in observations], axis=axis) for f in ("ee", "entities", "targets", "extras"))
-        )
+        return Observation(*(np.stack([getattr(o, f) for o in observations], axis=axis) for f in _FIELDS))
+
+    @staticmethod
+    def concatenate(observations: "Sequence[Observation]") -> "Observation":
+        """Join observations along their first leading axis (e.g. the steps of many episodes)."""
+        return Observation(*(np.concatenate([getattr(o, f) for o in observations]) for f in _FIELDS))
