@@ -1,4 +1,4 @@
-"""Atomic checkpoint and JSON files, and the versions recorded with every run.
+"""Atomic checkpoint files, and the versions recorded with every run.
 
 A checkpoint is a dict of plain types and tensors, loaded with `weights_only=True` (no
 pickled code). It holds everything a run needs to resume and an agent needs to act:
@@ -22,7 +22,6 @@ pickled code). It holds everything a run needs to resume and an agent needs to a
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 from pathlib import Path
@@ -62,8 +61,3 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"path: {path} is not a pst checkpoint of format {CHECKPOINT_FORMAT}")
     return state
-
-
-def write_json(obj: Any, path: str | os.PathLike) -> None:
-    """Indented JSON, written atomically."""
-    write_atomic(path, lambda f: f.write((json.dumps(obj, indent=2) + "\n").encode()))

@@ -29,8 +29,9 @@ from tqdm.auto import tqdm
 
 from pst.data.episode import Episode
 from pst.data.windows import WindowDataset, make_dataset
+from pst.fileio import write_json_atomic
 from pst.policies import Normalizer, make_policy
-from pst.train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint, versions, write_json
+from pst.train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint, versions
 from pst.train.config import TrainConfig
 from pst.train.ema import EMA
 
@@ -219,7 +220,7 @@ def train(
 
     transform_s = data.transform_s
     t_train = time.perf_counter()
-    write_json({**record, "status": "running", "epochs_completed": start, "losses": losses}, json_path)
+    write_json_atomic(json_path, {**record, "status": "running", "epochs_completed": start, "losses": losses})
     bar = tqdm(
         range(start, config.epochs),
         initial=start,
@@ -256,7 +257,8 @@ def train(
             on_epoch_end(done, mean)
     bar.close()
     train_s = time.perf_counter() - t_train
-    write_json(
+    write_json_atomic(
+        json_path,
         {
             **record,
             "status": "finished",
@@ -264,7 +266,6 @@ def train(
             "losses": losses,
             "timing": {"setup_s": t_train - t0, "transform_s": transform_s, "train_s": train_s, "steps": steps},
         },
-        json_path,
     )
     return TrainResult(
         checkpoint=ckpt_path,
