@@ -107,14 +107,20 @@ def clear_of_peg(pose: np.ndarray) -> np.ndarray:
     )
 
 
-def valid_start(pose: np.ndarray) -> np.ndarray:
-    """`(...)` whether tool poses `(..., 3)` make a fair start: clear of the peg
-    (`clear_of_peg`), the ring on the table (`RING_MIN_Y`) and the grasp point within reach
-    (`REACH_RADIUS` of the arm's base)."""
+def within_reach(pose: np.ndarray) -> np.ndarray:
+    """`(...)` whether the grasp point of tool poses `(..., 3)` lies within `REACH_RADIUS` of
+    the arm's base."""
     pose = np.asarray(pose, dtype=np.float64)
     psi = pose[..., 2]
     grasp = (pose[..., 0] - GRASP_OFFSET * np.sin(psi), pose[..., 1] + GRASP_OFFSET * np.cos(psi))
-    return clear_of_peg(pose) & (ring_position(pose)[..., 1] >= RING_MIN_Y) & (np.hypot(*grasp) <= REACH_RADIUS)
+    return np.hypot(*grasp) <= REACH_RADIUS
+
+
+def valid_start(pose: np.ndarray) -> np.ndarray:
+    """`(...)` whether tool poses `(..., 3)` make a fair start: clear of the peg
+    (`clear_of_peg`), the ring on the table (`RING_MIN_Y`) and the grasp point `within_reach`."""
+    pose = np.asarray(pose, dtype=np.float64)
+    return clear_of_peg(pose) & (ring_position(pose)[..., 1] >= RING_MIN_Y) & within_reach(pose)
 
 
 class _AssemblySim(CompiledOnce, SawyerNutAssemblyEnvV3):
@@ -161,7 +167,7 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
             raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} would overlap the peg")
         if ring_position(pose)[1] < RING_MIN_Y:
             raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} puts the ring over the table's edge")
-        if not valid_start(pose):
+        if not within_reach(pose):
             raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} puts the handle beyond the arm's reach")
 
     def _sample_pose(self, rng: np.random.Generator) -> np.ndarray:
