@@ -5,9 +5,9 @@ Each policy trains through `pst.train.train` itself (the real loop: batches, opt
 schedule, EMA) in T2 on PushT-shaped synthetic episodes (SE(2) point EE, one block, one
 goal). Steps/s comes from the median epoch between the first one and the last one, so neither
 warm-up nor the final checkpoint counts. CPU time (all threads of this process) is printed
-next to wall time, since on a machine shared with other jobs wall time swings with their load. The transforms are applied once
-per run to the whole dataset (`make_dataset`); their share is reported against one epoch of
-training on the full dataset and against the paper's whole run.
+next to wall time, since on a machine shared with other jobs wall time swings with their load.
+The transforms are applied once per run to the whole dataset (`make_dataset`); their share is
+reported against one epoch of training on the full dataset and against the paper's whole run.
 
 The baseline, in the same process and interleaved with the training epochs: a bare PyTorch
 loop (the same policy, optimiser and batch size on pre-normalised random tensors: forward,
