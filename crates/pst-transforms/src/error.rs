@@ -11,6 +11,10 @@ pub enum Fault {
     /// A quaternion whose norm is further than [`crate::QUATERNION_NORM_TOLERANCE`] from 1.
     #[error("quaternion norm {0} is off 1 by more than 1e-3")]
     QuaternionNorm(f64),
+    /// Finite input whose result does not fit a float64: a difference or a rotation of
+    /// coordinates near ±1.8e308 (`f64::MAX`) came out infinite or NaN.
+    #[error("finite input whose result overflows float64 (coordinates too large)")]
+    Overflow,
 }
 
 /// Why a batched transform refused its input.

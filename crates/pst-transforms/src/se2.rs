@@ -2,7 +2,9 @@
 //!
 //! The batched functions take `frame` as `n` rows of 3 values and the entities as `n * k`
 //! rows (the `k` entities of frame row 0, then those of row 1, ...), and write `out` in the
-//! entities' layout. They check every value and return the error of the first bad row.
+//! entities' layout. They check every value and return the error of the first bad row; a
+//! result that overflows float64 (finite coordinates near ±1.8e308) is refused too, never
+//! returned as an infinity or a NaN.
 
 use std::f64::consts::{PI, TAU};
 
@@ -10,7 +12,7 @@ use nalgebra::{Isometry2, Vector2};
 
 use crate::batch::per_frame;
 use crate::error::{Fault, TransformError};
-use crate::validate::finite;
+use crate::validate::{finite, no_overflow};
 
 /// Wraps an angle (radians) to (-π, π].
 ///
@@ -117,7 +119,7 @@ macro_rules! batched {
             per_frame::<3, $dim, _, _, _>(frame, $arg, entities, k, out, Frame2::new, |f, e, o| {
                 finite(e)?;
                 *o = f.$method(e);
-                Ok(())
+                no_overflow(o)
             })
         }
     };

@@ -5,13 +5,15 @@
 //! by more than [`crate::QUATERNION_NORM_TOLERANCE`] are refused; others are normalised.
 //! The batched functions take `frame` as `n` rows of 7 values and the entities as `n * k`
 //! rows (the `k` entities of frame row 0, then those of row 1, ...), and write `out` in the
-//! entities' layout. They check every value and return the error of the first bad row.
+//! entities' layout. They check every value and return the error of the first bad row; a
+//! result that overflows float64 (finite coordinates near ±1.8e308) is refused too, never
+//! returned as an infinity or a NaN.
 
 use nalgebra::{Isometry3, Matrix3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 use crate::batch::per_frame;
 use crate::error::{Fault, TransformError};
-use crate::validate::{finite, unit_quaternion};
+use crate::validate::{finite, no_overflow, unit_quaternion};
 
 /// `q / norm` as `w, x, y, z`, with the sign that makes `w >= 0`.
 #[inline(always)]
@@ -125,7 +127,7 @@ macro_rules! batched {
             per_frame::<7, $dim, _, _, _>(frame, $arg, entities, k, out, Frame3::new, |f, e, o| {
                 $check(e)?;
                 *o = f.$method(e);
-                Ok(())
+                no_overflow(o)
             })
         }
     };

@@ -67,6 +67,12 @@ pub fn finite(values: &[f64]) -> Result<(), Fault> {
     }
 }
 
+/// Refuses a result row that came out non-finite from finite input: overflow, never silent.
+#[inline(always)]
+pub fn no_overflow(values: &[f64]) -> Result<(), Fault> {
+    finite(values).map_err(|_| Fault::Overflow)
+}
+
 /// Refuses a quaternion, given its squared norm, whose norm is off 1 by more than
 /// [`QUATERNION_NORM_TOLERANCE`]. The squared norm spares a square root per row.
 #[inline(always)]
