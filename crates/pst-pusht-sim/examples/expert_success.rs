@@ -15,7 +15,7 @@ fn main() {
     let mut batch = PushTBatch::new(n, ActionMode::Absolute, Some(2)).unwrap();
     let idx: Vec<usize> = (0..n).collect();
     batch.reset(&idx, &poses).unwrap();
-    let expert = Expert::new(n, 5);
+    let expert = Expert::new(n, 5).unwrap();
     let mut obs = vec![[0.0; 5]; n];
     let mut rew = vec![0.0; n];
     let mut act = vec![[0.0; 2]; n];

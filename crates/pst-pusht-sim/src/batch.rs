@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-use crate::error::SimError;
+use crate::error::{try_vec, SimError};
 use crate::geometry::{
     distance_to_t, rotate, AGENT_RADIUS, KEYPOINT, TARGET, T_OUTLINE, WORLD_SIZE,
 };
@@ -21,6 +21,17 @@ pub enum ActionMode {
     /// An offset from the agent's current position, px.
     Delta,
 }
+
+/// The most envs one batch holds. Each env is a rapier world of its own (about 28 kB on the
+/// heap), so 65,536 envs already take ~2 GB, while the largest batch pst itself makes (the
+/// evaluation set, 500 starts) is far smaller: a larger count is a mistake, refused early.
+pub const MAX_ENVS: usize = 1 << 16;
+
+/// A bound on the heap one env's rapier world takes, bytes (measured: 28 kB after the first
+/// step, 20,000 envs). `PushTBatch::new` reserves this much per env, and frees it, before
+/// building any world: rapier's own allocations abort the process when memory runs out, while
+/// a failed reservation is an error the caller sees.
+pub const WORLD_HEAP_BYTES: usize = 64 * 1024;
 
 /// The lowest and highest commanded coordinate: the disc fits between the walls, px.
 pub const COMMAND_RANGE: (f64, f64) = (AGENT_RADIUS, WORLD_SIZE - AGENT_RADIUS);
@@ -54,10 +65,10 @@ impl PushTBatch {
         mode: ActionMode,
         num_threads: Option<usize>,
     ) -> Result<Self, SimError> {
-        if num_envs == 0 {
+        if num_envs == 0 || num_envs > MAX_ENVS {
             return Err(SimError::Value {
                 name: "num_envs",
-                reason: "must be at least 1".into(),
+                reason: format!("must be in [1, {MAX_ENVS}], got {num_envs}"),
             });
         }
         let exec = match num_threads {
@@ -81,10 +92,19 @@ impl PushTBatch {
         };
         let start = crate::sampler::sample_poses(crate::sampler::Split::Id, 1, 0)[0];
         let state = State::at_rest(TARGET, start);
-        let worlds = (0..num_envs).map(|_| PushTWorld::new(state)).collect();
+        // Reserved and released again: proof that the worlds' heap fits (see WORLD_HEAP_BYTES).
+        drop(try_vec::<u8>(
+            "num_envs",
+            num_envs * WORLD_HEAP_BYTES,
+            &format!("{num_envs} physics worlds"),
+        )?);
+        let mut worlds = try_vec("num_envs", num_envs, "the envs")?;
+        worlds.extend((0..num_envs).map(|_| PushTWorld::new(state)));
+        let mut initial_distance = try_vec("num_envs", num_envs, "the envs")?;
+        initial_distance.resize(num_envs, keypoint_distance(&start));
         Ok(Self {
             worlds,
-            initial_distance: vec![keypoint_distance(&start); num_envs],
+            initial_distance,
             mode,
             exec,
         })

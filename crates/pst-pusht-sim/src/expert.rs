@@ -99,11 +99,13 @@ pub struct Expert {
 }
 
 impl Expert {
-    pub fn new(num_envs: usize, seed: u64) -> Self {
-        let params = (0..num_envs as u64)
-            .map(|i| Params::draw(mix(seed ^ mix(i.wrapping_add(1)))))
-            .collect();
-        Self { params }
+    /// The expert of `num_envs` envs; an error if their parameters cannot be allocated.
+    pub fn new(num_envs: usize, seed: u64) -> Result<Self, crate::SimError> {
+        let mut params =
+            crate::error::try_vec("num_envs", num_envs, "the expert's per-env parameters")?;
+        params
+            .extend((0..num_envs as u64).map(|i| Params::draw(mix(seed ^ mix(i.wrapping_add(1))))));
+        Ok(Self { params })
     }
 
     pub fn num_envs(&self) -> usize {

@@ -15,8 +15,8 @@ pub mod rng;
 pub mod sampler;
 pub mod world;
 
-pub use batch::{ActionMode, PushTBatch, OBS_DIM};
+pub use batch::{ActionMode, PushTBatch, MAX_ENVS, OBS_DIM};
 pub use error::SimError;
 pub use expert::Expert;
-pub use sampler::{sample_poses, Split};
+pub use sampler::{fill_poses, sample_poses, Split};
 pub use world::{PushTWorld, State};

@@ -30,19 +30,27 @@ impl Split {
 /// the split's annulus, θ uniform; a pose whose T comes closer than [`START_GAP`] to the agent's
 /// start disc is drawn again. The same `(split, n, seed)` always gives the same poses.
 pub fn sample_poses(split: Split, n: usize, seed: u64) -> Vec<[f64; 3]> {
+    let mut poses = vec![[0.0; 3]; n];
+    fill_poses(split, seed, &mut poses);
+    poses
+}
+
+/// Writes `out.len()` poses of [`sample_poses`] into a buffer the caller owns (and so can
+/// allocate fallibly): `out` holds exactly `sample_poses(split, out.len(), seed)`.
+pub fn fill_poses(split: Split, seed: u64, out: &mut [[f64; 3]]) {
     let (r0, r1) = split.radii();
     let mut rng = SplitMix64::new(seed);
-    let mut poses = Vec::with_capacity(n);
-    while poses.len() < n {
+    let mut filled = 0;
+    while filled < out.len() {
         let r = rng.range(r0 * r0, r1 * r1).sqrt();
         let phi = rng.range(0.0, 2.0 * std::f64::consts::PI);
         let theta = wrap_angle(rng.range(0.0, 2.0 * std::f64::consts::PI));
         let pose = [TARGET[0] + r * phi.cos(), TARGET[1] + r * phi.sin(), theta];
         if distance_to_t(TARGET, pose) >= AGENT_RADIUS + START_GAP {
-            poses.push(pose);
+            out[filled] = pose;
+            filled += 1;
         }
     }
-    poses
 }
 
 #[cfg(test)]
@@ -72,6 +80,13 @@ mod tests {
             sample_poses(Split::Id, 10, 3),
             sample_poses(Split::Id, 10, 4)
         );
+    }
+
+    #[test]
+    fn fill_poses_writes_the_same_poses_as_sample_poses() {
+        let mut out = [[0.0; 3]; 10];
+        fill_poses(Split::Ood, 5, &mut out);
+        assert_eq!(out.to_vec(), sample_poses(Split::Ood, 10, 5));
     }
 
     #[test]

@@ -9,7 +9,7 @@ fn rollout(split: Split, n: usize, seed: u64, horizon: usize) -> (usize, usize, 
     batch
         .reset(&(0..n).collect::<Vec<_>>(), &sample_poses(split, n, seed))
         .unwrap();
-    let expert = Expert::new(n, seed);
+    let expert = Expert::new(n, seed).unwrap();
     let (mut obs, mut reward, mut actions) = (vec![[0.0; 5]; n], vec![0.0; n], vec![[0.0; 2]; n]);
     batch.observe(&mut obs).unwrap();
     let mut first = vec![None; n];
@@ -54,7 +54,7 @@ fn expert_varies_between_seeds_and_repeats_for_one_seed() {
         batch
             .reset(&(0..n).collect::<Vec<_>>(), &vec![pose; n])
             .unwrap();
-        let expert = Expert::new(n, seed);
+        let expert = Expert::new(n, seed).unwrap();
         let (mut obs, mut reward, mut actions) =
             (vec![[0.0; 5]; n], vec![0.0; n], vec![[0.0; 2]; n]);
         batch.observe(&mut obs).unwrap();

@@ -4,14 +4,15 @@
 //! `step` and `observe` write into buffers the caller owns, so a step allocates nothing.
 
 use numpy::{
-    IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1, PyReadwriteArray2,
+    IntoPyArray, PyArrayDyn, PyReadonlyArray1, PyReadonlyArray2, PyReadwriteArray1,
+    PyReadwriteArray2,
 };
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pst_pusht_sim::{self as sim, ActionMode, SimError, Split, OBS_DIM};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use crate::gate::gate;
+use crate::gate::{empty_array, gate, refused};
 
 fn rows<'a, const D: usize>(
     name: &str,
@@ -56,7 +57,12 @@ pub struct PyPushTBatch {
 impl PyPushTBatch {
     #[new]
     #[pyo3(signature = (num_envs, action_mode = "absolute", num_threads = None))]
-    fn new(num_envs: usize, action_mode: &str, num_threads: Option<usize>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        num_envs: usize,
+        action_mode: &str,
+        num_threads: Option<usize>,
+    ) -> PyResult<Self> {
         let mode = match action_mode {
             "absolute" => ActionMode::Absolute,
             "delta" => ActionMode::Delta,
@@ -66,8 +72,9 @@ impl PyPushTBatch {
                 )))
             }
         };
-        let inner = sim::PushTBatch::new(num_envs, mode, num_threads)
-            .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        let inner = py
+            .detach(|| sim::PushTBatch::new(num_envs, mode, num_threads))
+            .map_err(refused)?;
         Ok(Self { inner })
     }
 
@@ -153,7 +160,7 @@ impl PyPushTExpert {
             return Err(PyValueError::new_err("num_envs: must be at least 1"));
         }
         Ok(Self {
-            inner: sim::Expert::new(num_envs, seed),
+            inner: sim::Expert::new(num_envs, seed).map_err(refused)?,
         })
     }
 
@@ -166,17 +173,18 @@ impl PyPushTExpert {
         &self,
         py: Python<'py>,
         obs: PyReadonlyArray2<'py, f64>,
-    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let shape = obs.shape().to_vec();
         let obs = rows::<OBS_DIM>("obs", contiguous("obs", obs.as_slice())?, &shape)?;
+        // SAFETY: `act` writes every row (or fails, and the array is dropped unread).
+        let actions = unsafe { empty_array::<f64>(py, &[obs.len(), 2], "obs", "the actions")? };
+        let mut out = actions.readwrite();
+        let out = contiguous("actions", out.as_slice_mut())?
+            .as_chunks_mut::<2>()
+            .0;
         let inner = &self.inner;
-        let actions = gate(py, || {
-            let mut out = vec![[0.0; 2]; obs.len()];
-            inner.act(obs, &mut out).map(|()| out)
-        })?;
-        let flat: Vec<f64> = actions.into_iter().flatten().collect();
-        let n = flat.len() / 2;
-        flat.into_pyarray(py).reshape([n, 2])
+        gate(py, || inner.act(obs, out))?;
+        Ok(actions)
     }
 }
 
@@ -187,7 +195,7 @@ fn pusht_sample_poses<'py>(
     split: &str,
     n: usize,
     seed: u64,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
     let split = match split {
         "id" => Split::Id,
         "ood" => Split::Ood,
@@ -197,9 +205,17 @@ fn pusht_sample_poses<'py>(
             )))
         }
     };
-    let poses = gate(py, || Ok::<_, SimError>(sim::sample_poses(split, n, seed)))?;
-    let flat: Vec<f64> = poses.into_iter().flatten().collect();
-    flat.into_pyarray(py).reshape([n, 3])
+    // SAFETY: `fill_poses` writes every row.
+    let poses = unsafe { empty_array::<f64>(py, &[n, 3], "n", "the poses")? };
+    let mut out = poses.readwrite();
+    let out = contiguous("poses", out.as_slice_mut())?
+        .as_chunks_mut::<3>()
+        .0;
+    gate(py, || {
+        sim::fill_poses(split, seed, out);
+        Ok::<_, SimError>(())
+    })?;
+    Ok(poses)
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

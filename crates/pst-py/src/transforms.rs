@@ -1,7 +1,8 @@
 //! Bindings of `pst-transforms`: shapes and errors converted, the maths left to the crate.
 //!
 //! Inputs are float64 numpy arrays, read in place where C-contiguous and otherwise copied
-//! once with the GIL released; anything else numpy reads as an array of bools, integers or
+//! once with the GIL released (fallibly: a copy or an output too large for free memory is a
+//! `MemoryError`, never an abort); anything else numpy reads as an array of bools, integers or
 //! floats (lists, float32 arrays) is converted first. Outputs are new arrays allocated by
 //! numpy (which asks the kernel for huge pages on large buffers, cutting the page-fault cost
 //! of a fresh output) and written in place with the GIL released.
@@ -11,11 +12,12 @@ use numpy::{
     PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
     PyUntypedArrayMethods,
 };
+use pst_transforms::error::shape_string;
 use pst_transforms::{project, se2, se3, validate, TransformError};
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 
-use crate::gate::gate;
+use crate::gate::{empty_array, gate, Failure};
 
 type Input<'a, 'py> = &'a Bound<'py, PyAny>;
 type Output<'py> = Bound<'py, PyArrayDyn<f64>>;
@@ -32,11 +34,20 @@ fn read<'py>(arg: &str, value: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDy
             .try_readonly()
             .map_err(|e| PyValueError::new_err(format!("{arg}: {e}")));
     }
-    let array = value
-        .py()
+    let py = value.py();
+    let memory = |e: &PyErr| {
+        e.is_instance_of::<PyMemoryError>(py).then(|| {
+            PyMemoryError::new_err(format!("{arg}: cannot convert to a float64 array ({e})"))
+        })
+    };
+    let array = py
         .import("numpy")?
         .call_method1("asarray", (value,))
-        .map_err(|e| PyTypeError::new_err(format!("{arg}: expected a float64 array, got {e}")))?;
+        .map_err(|e| {
+            memory(&e).unwrap_or_else(|| {
+                PyTypeError::new_err(format!("{arg}: expected a float64 array, got {e}"))
+            })
+        })?;
     let array = array.cast_into::<PyUntypedArray>()?;
     let dtype = array.dtype();
     if !matches!(dtype.kind(), b'b' | b'i' | b'u' | b'f') {
@@ -44,30 +55,50 @@ fn read<'py>(arg: &str, value: &Bound<'py, PyAny>) -> PyResult<PyReadonlyArrayDy
             "{arg}: expected a float64 array, got dtype {dtype}"
         )));
     }
-    let converted = array.call_method1("astype", ("float64",))?;
+    let converted = array
+        .call_method1("astype", ("float64",))
+        .map_err(|e| memory(&e).unwrap_or(e))?;
     Ok(converted.cast_into::<PyArrayDyn<f64>>()?.readonly())
 }
 
 /// Runs `work` on the row-major buffer of `view`, copying it first only if it is not one.
-fn with_slice<R>(view: &ArrayViewD<'_, f64>, work: impl FnOnce(&[f64]) -> R) -> R {
-    let contiguous = view.as_standard_layout();
-    // Cannot fail; were it to, the gate turns the panic into a RuntimeError.
-    work(contiguous.as_slice().expect("a standard-layout array has a slice"))
+/// The copy is allocated fallibly: a strided or broadcast input larger than free memory is a
+/// `MemoryError` naming `arg`, not an abort of the interpreter.
+fn with_slice<R>(
+    arg: &str,
+    view: &ArrayViewD<'_, f64>,
+    work: impl FnOnce(&[f64]) -> Result<R, Failure>,
+) -> Result<R, Failure> {
+    if let Some(slice) = view.as_slice() {
+        return work(slice);
+    }
+    let mut copy = Vec::new();
+    copy.try_reserve_exact(view.len()).map_err(|_| {
+        Failure::Memory(format!(
+            "{arg}: cannot allocate {} bytes for a C-contiguous copy of shape {}",
+            view.len().saturating_mul(8),
+            shape_string(view.shape())
+        ))
+    })?;
+    copy.extend(view.iter().copied());
+    work(&copy)
 }
 
 /// A new C-ordered float64 array of `shape`, filled by `fill` with the GIL released.
 /// `fill` must write every element: the buffer starts as numpy's `empty` (not zeroed, which
-/// would cost a pass over the memory), and is only returned if `fill` succeeds.
-fn output<'py, F>(py: Python<'py>, shape: &[usize], fill: F) -> PyResult<Output<'py>>
+/// would cost a pass over the memory), and is only returned if `fill` succeeds. An output that
+/// cannot be allocated is a `MemoryError` naming `arg`, the input whose shape it has.
+fn output<'py, F>(py: Python<'py>, shape: &[usize], arg: &str, fill: F) -> PyResult<Output<'py>>
 where
-    F: FnOnce(&mut [f64]) -> Result<(), String> + Send,
+    F: FnOnce(&mut [f64]) -> Result<(), Failure> + Send,
 {
+    // SAFETY: `fill` writes every element, and the array is returned only if it succeeds.
+    let array = unsafe { empty_array::<f64>(py, shape, arg, "the output")? };
+    let len = array.len();
     // SAFETY: the array is new, C-contiguous and not yet visible to Python or anything else, so
     // the slice over its `len` elements is the only reference to the buffer while it lives.
     // numpy's allocator returns foreign memory whose bytes are arbitrary but initialised, and
     // every bit pattern is a valid f64. A 0-element array gets an empty slice (no pointer use).
-    let array = unsafe { PyArrayDyn::<f64>::new(py, shape, false) };
-    let len = array.len();
     let out: &mut [f64] = if len == 0 {
         &mut []
     } else {
@@ -98,10 +129,10 @@ fn frame_map<'py>(
     let leading = &frame.shape()[..frame.ndim() - 1];
     let shape = entities.shape();
     let (frame, entities) = (frame.as_array(), entities.as_array());
-    output(py, shape, |out| {
-        with_slice(&frame, |f| {
-            with_slice(&entities, |e| {
-                transform(f, e, k, out).map_err(|e| e.message(leading))
+    output(py, shape, entity_arg, |out| {
+        with_slice("frame", &frame, |f| {
+            with_slice(entity_arg, &entities, |e| {
+                transform(f, e, k, out).map_err(|e| Failure::Value(e.message(leading)))
             })
         })
     })
@@ -168,9 +199,9 @@ fn project_to_ball<'py>(
     let leading = &points.shape()[..points.ndim() - 1];
     let shape = points.shape();
     let view = points.as_array();
-    output(py, shape, |out| {
-        with_slice(&view, |p| {
-            project::project_to_ball(p, d, lam, out).map_err(|e| e.message(leading))
+    output(py, shape, "points", |out| {
+        with_slice("points", &view, |p| {
+            project::project_to_ball(p, d, lam, out).map_err(|e| Failure::Value(e.message(leading)))
         })
     })
 }
