@@ -25,6 +25,9 @@ ActionMode = Literal["absolute", "delta"]
 Split = Literal["id", "ood"]
 
 WORLD_SIZE = 1500.0
+MAX_ENVS = 65_536
+"""The most envs one `RustPushTVec` holds (each is a rapier world of ~28 kB): a larger count
+is refused with ValueError rather than left to exhaust memory."""
 HORIZON = 300
 """Env steps per episode (10 Hz): the expert solves the farthest OOD starts in ~120."""
 SUCCESS_DISTANCE = 20.0
@@ -37,10 +40,28 @@ _OBS_HIGH = np.array([WORLD_SIZE, WORLD_SIZE, WORLD_SIZE, WORLD_SIZE, np.pi])
 def sample_initial_poses(split: Split, n: int, seed: int) -> np.ndarray:
     """`(n, 3)` keypoint poses `(x, y, theta)`: keypoint uniform in area on the split's torus
     around the target (ID radii [32, 180] px, OOD [180, 534] px), theta uniform, poses whose T
-    would come within 5 px of the agent's start drawn again. Reproducible from `seed`."""
+    would come within 5 px of the agent's start drawn again. Reproducible from `seed`, an
+    integer in [0, 2**64)."""
     if split not in ("id", "ood"):
         raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
-    return _native.pusht_sample_poses(split, int(n), int(seed))
+    return _native.pusht_sample_poses(split, _integer("n", n, low=0), _seed(seed))
+
+
+def _integer(name: str, value: Any, *, low: int = 1, high: int | None = None) -> int:
+    """`value` as an int in [low, high]: Python and numpy integers, not bools, floats or strings
+    (`RustPushTVec(1.5)` silently made one env, `RustPushTVec("3")` failed on a comparison)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name}: expected an integer, got {type(value).__name__} {value!r}")
+    value = int(value)
+    if value < low or (high is not None and value > high):
+        bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
+        raise ValueError(f"{name}: expected an integer {bound}, got {value}")
+    return value
+
+
+def _seed(seed: Any, name: str = "seed") -> int:
+    """A seed of the Rust side (a u64): an integer in [0, 2**64)."""
+    return _integer(name, seed, low=0, high=2**64 - 1)
 
 
 def _check_mode(action_mode: str) -> None:
@@ -58,17 +79,37 @@ def _observation_space() -> gym.spaces.Box:
     return gym.spaces.Box(_OBS_LOW, _OBS_HIGH, (5,), np.float64)
 
 
-def _pose_option(options: dict[str, Any] | None, n: int) -> np.ndarray | None:
-    if not options or options.get("block_pose") is None:
+_OPTIONS = ("block_pose", "split")
+
+
+def _check_options(options: dict[str, Any] | None) -> dict[str, Any]:
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"options: expected a dict or None, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(f"options: unknown keys {unknown}; expected some of {list(_OPTIONS)}")
+    return options
+
+
+def _pose_option(options: dict[str, Any], n: int) -> np.ndarray | None:
+    """`options["block_pose"]` as `(n, 3)` poses, or None when absent. The values are checked
+    by the Rust reset (finite, the T inside the walls, clear of the agent), which refuses the
+    whole batch before changing any env."""
+    if options.get("block_pose") is None:
         return None
-    pose = np.ascontiguousarray(options["block_pose"], dtype=np.float64)
+    try:
+        pose = np.ascontiguousarray(options["block_pose"], dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"block_pose: expected numbers (x, y, theta), got {options['block_pose']!r} ({err})") from None
     if pose.shape not in ((3,), (n, 3)):
         raise ValueError(f"block_pose: expected shape (3,) or ({n}, 3), got {pose.shape}")
     return np.ascontiguousarray(np.broadcast_to(pose, (n, 3)))
 
 
-def _split_option(options: dict[str, Any] | None) -> Split:
-    split = (options or {}).get("split", "id")
+def _split_option(options: dict[str, Any]) -> Split:
+    split = options.get("split", "id")
     if split not in ("id", "ood"):
         raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
     return split
@@ -88,11 +129,9 @@ class RustPushTEnv(gym.Env):
         _check_mode(action_mode)
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if horizon < 1:
-            raise ValueError(f"horizon: expected at least 1, got {horizon}")
         self.render_mode = render_mode
         self.action_mode = action_mode
-        self.horizon = int(horizon)
+        self.horizon = _integer("horizon", horizon)
         self.observation_space = _observation_space()
         self.action_space = _action_space(action_mode)
         self._batch = _native.PushTBatch(1, action_mode, 1)
@@ -101,14 +140,21 @@ class RustPushTEnv(gym.Env):
         self._t = 0
         self._initial_distance = 0.0
         self._window = None
+        self._started = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        # Every option is checked before the seed or the world changes.
+        options = _check_options(options)
+        pose, split = _pose_option(options, 1), _split_option(options)
+        seed = None if seed is None else _integer("seed", seed, low=0)
+        if pose is not None:
+            self._batch.reset(np.zeros(1, np.int64), pose)
         super().reset(seed=seed)
-        pose = _pose_option(options, 1)
         if pose is None:
-            pose = sample_initial_poses(_split_option(options), 1, int(self.np_random.integers(2**63)))
-        self._batch.reset(np.zeros(1, np.int64), pose)
+            pose = sample_initial_poses(split, 1, int(self.np_random.integers(2**63)))
+            self._batch.reset(np.zeros(1, np.int64), pose)
         self._batch.observe(self._obs)
+        self._started = True
         self._t = 0
         self._initial_distance = float(self._batch.initial_distance()[0])
         distance = self._initial_distance
@@ -117,6 +163,8 @@ class RustPushTEnv(gym.Env):
         return self._obs[0].copy(), self._info(distance)
 
     def step(self, action):
+        if not self._started:
+            raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"action: expected shape (2,), got {a.shape}")
@@ -182,13 +230,10 @@ class RustPushTVec(VectorEnv):
         num_threads: int | None = None,
     ):
         _check_mode(action_mode)
-        if num_envs < 1:
-            raise ValueError(f"num_envs: expected at least 1, got {num_envs}")
-        if horizon < 1:
-            raise ValueError(f"horizon: expected at least 1, got {horizon}")
-        self.num_envs = int(num_envs)
+        self.num_envs = _integer("num_envs", num_envs, high=MAX_ENVS)
         self.action_mode = action_mode
-        self.horizon = int(horizon)
+        self.horizon = _integer("horizon", horizon)
+        num_threads = None if num_threads is None else _integer("num_threads", num_threads)
         self.single_observation_space = _observation_space()
         self.single_action_space = _action_space(action_mode)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -201,31 +246,48 @@ class RustPushTVec(VectorEnv):
         self._rngs = [np.random.default_rng(i) for i in range(self.num_envs)]
         self._poses: np.ndarray | None = None
         self._split: Split = "id"
+        self._started = False
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
-        if seed is not None:
-            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed: expected an int or {self.num_envs} seeds, got {len(seeds)}")
-            self._rngs = [np.random.default_rng(s) for s in seeds]
-        self._poses = _pose_option(options, self.num_envs)
-        self._split = _split_option(options)
-        self._reset_envs(np.arange(self.num_envs))
+        # Everything is checked, and the Rust reset (which refuses the whole batch before
+        # changing any env) has succeeded, before the options are kept for later autoresets:
+        # a refused reset leaves the env as it was.
+        options = _check_options(options)
+        rngs = self._rngs if seed is None else [np.random.default_rng(s) for s in self._seeds(seed)]
+        poses, split = _pose_option(options, self.num_envs), _split_option(options)
+        self._reset_envs(np.arange(self.num_envs), poses, split, rngs)
+        self._rngs, self._poses, self._split = rngs, poses, split
+        self._started = True
         self._batch.observe(self._obs)
         return self._obs.copy(), self._infos(np.linalg.norm(self._obs[:, 2:4] - 750.0, axis=1))
 
-    def _reset_envs(self, indices: np.ndarray) -> None:
-        if self._poses is not None:
-            poses = self._poses[indices]
+    def _seeds(self, seed: Any) -> list[int]:
+        """One seed per env: `seed + i` for an integer (numpy's too), else a sequence of N."""
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            first = _integer("seed", seed, low=0)
+            return [first + i for i in range(self.num_envs)]
+        if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+            raise TypeError(f"seed: expected an integer or a sequence of {self.num_envs} integers, got {seed!r}")
+        if len(seed) != self.num_envs:
+            raise ValueError(f"seed: expected an int or {self.num_envs} seeds, got {len(seed)}")
+        return [_integer(f"seed[{i}]", s, low=0) for i, s in enumerate(seed)]
+
+    def _reset_envs(
+        self, indices: np.ndarray, poses: np.ndarray | None, split: Split, rngs: list[np.random.Generator]
+    ) -> None:
+        if poses is not None:
+            chosen = poses[indices]
         else:
-            poses = np.concatenate(
-                [sample_initial_poses(self._split, 1, int(self._rngs[i].integers(2**63))) for i in indices]
+            chosen = np.concatenate(
+                [sample_initial_poses(split, 1, int(rngs[i].integers(2**63))) for i in indices]
             )
-        self._batch.reset(indices.astype(np.int64), np.ascontiguousarray(poses))
+        self._batch.reset(indices.astype(np.int64), np.ascontiguousarray(chosen))
         self._t[indices] = 0
         self._needs_reset[indices] = False
 
     def step(self, actions):
+        if not self._started:
+            raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
         a = np.ascontiguousarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions: expected shape ({self.num_envs}, 2), got {a.shape}")
@@ -236,7 +298,7 @@ class RustPushTVec(VectorEnv):
         truncated = self._t >= self.horizon
         reward = self._reward.copy()
         if restart.size:
-            self._reset_envs(restart)
+            self._reset_envs(restart, self._poses, self._split, self._rngs)
             self._batch.observe(self._obs)
             reward[restart] = 0.0
             truncated[restart] = False
@@ -258,8 +320,8 @@ class PushTExpert:
     `(seed, i)` (lead, gains, standoff, stop distance, noise level)."""
 
     def __init__(self, num_envs: int, seed: int):
-        self.num_envs = int(num_envs)
-        self._expert = _native.PushTExpert(self.num_envs, int(seed))
+        self.num_envs = _integer("num_envs", num_envs)
+        self._expert = _native.PushTExpert(self.num_envs, _seed(seed))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         o = np.ascontiguousarray(obs, dtype=np.float64)

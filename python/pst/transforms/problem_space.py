@@ -10,6 +10,7 @@ docs/PROBLEM_SPACES.md.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
 from typing import Any, Literal, get_args
 
@@ -111,13 +112,10 @@ class ProblemSpace:
         if self.dim == 3 and self.rotation == "sincos":
             raise ValueError("rotation: dim=3 orientations are fed as 'quat' or 'rot6d', got 'sincos'")
         if self.kind == "T2":
-            if (
-                self.lam is None
-                or isinstance(self.lam, bool)
-                or not isinstance(self.lam, (int, float))
-                or not math.isfinite(self.lam)
-                or self.lam <= 0
-            ):
+            # numpy's scalars too (np.float32(150), np.int64(150)): a λ read from an array is common.
+            if isinstance(self.lam, (bool, np.bool_)) or not isinstance(self.lam, numbers.Real):
+                raise ValueError(f"lam: T2 needs a real number lam > 0, got {type(self.lam).__name__} {self.lam!r}")
+            if not math.isfinite(self.lam) or self.lam <= 0:
                 raise ValueError(f"lam: T2 needs a finite lam > 0, got {self.lam!r}")
         elif self.lam is not None:
             raise ValueError(f"lam: only T2 takes lam; {self.kind} needs lam=None, got {self.lam!r}")
