@@ -9,25 +9,49 @@ from pathlib import Path
 from typing import IO, Any, Callable
 
 
-def write_atomic(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> Path:
+def write_atomic(
+    path: str | os.PathLike,
+    write: Callable[[IO[bytes]], None],
+    *,
+    before_replace: Callable[[], None] | None = None,
+) -> Path:
     """Call `write(f)` on a temporary file next to `path`, then rename it onto `path`.
 
     A reader never sees a half-written file, and an interrupted run leaves the old one intact.
+    `before_replace` runs once the new file is complete and synced, just before the rename
+    (a checkpoint rotates the old file there). An OSError of the file system (a read-only
+    or missing directory, a full disk) names `path`, never the hidden temporary file.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     # Opened by name rather than with mkstemp so that the file gets the umask's permissions, not 0600.
     tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "xb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        if before_replace is not None:
+            before_replace()
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         tmp.unlink(missing_ok=True)
+        if isinstance(err, OSError) and err.filename in (str(tmp), str(path.parent), str(path)) and err.errno is not None:
+            raise type(err)(err.errno, err.strerror, str(path)) from err
         raise
     return path
+
+
+def read_json(path: str | os.PathLike, what: str = "file") -> Any:
+    """The JSON document at `path`; a file that is not one raises ValueError naming it and
+    saying what to do (`what` says what the file is, e.g. "run configuration")."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(
+            f"{path}: damaged {what}, not valid JSON ({err}); delete it to start afresh"
+        ) from None
 
 
 def write_json_atomic(path: str | os.PathLike, payload: Any) -> Path:

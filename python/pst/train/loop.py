@@ -4,12 +4,14 @@
     --normaliser fitted on x, y--> mini-batches --> policy.forward -> loss --> optimiser, LR
     schedule (per batch), EMA --> atomic checkpoint every `checkpoint_every` epochs and at the end.
 
-A run directory holds `last.pt` (the checkpoint) and `run.json` (config, seed, versions,
-losses, timings). Calling `train` again on the same directory resumes from `last.pt`; on
-CPU the resumed run ends bit-identical to one that was never interrupted (every RNG, the
-optimiser, the LR schedule and the EMA are restored; batches are drawn from a generator of
-their own whose state is saved too). On CUDA, kernels may be non-deterministic, so a resumed
-run matches only to floating-point tolerance.
+A run directory holds `last.pt` (the checkpoint), `prev.pt` (the one before it) and
+`run.json` (config, seed, versions, losses, timings). Calling `train` again on the same
+directory resumes from `last.pt`, or from `prev.pt` if `last.pt` is damaged (see
+`pst.train.checkpoint.load_resumable`). On CPU the resumed run ends bit-identical to one
+that was never interrupted (every RNG, the optimiser, the LR schedule and the EMA are
+restored; batches are drawn from a generator of their own whose state is saved too). On
+CUDA, kernels may be non-deterministic, so a resumed run matches only to floating-point
+tolerance.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ from pst.data.episode import Episode
 from pst.data.windows import WindowDataset, make_dataset
 from pst.fileio import write_json_atomic
 from pst.policies import Normalizer, make_policy
-from pst.train.checkpoint import CHECKPOINT_FORMAT, load_checkpoint, save_checkpoint, versions
+from pst.train.checkpoint import CHECKPOINT_FORMAT, PREVIOUS_NAME, load_resumable, save_checkpoint, versions
 from pst.train.config import TrainConfig
 from pst.train.ema import EMA
 
@@ -170,8 +172,9 @@ def train(
     }
     losses: list[float] = []
     start = 0
-    if ckpt_path.exists():
-        state = load_checkpoint(ckpt_path, map_location=dev)
+    # A damaged last.pt falls back to prev.pt, else the run starts again; both are logged.
+    state = load_resumable(ckpt_path, ckpt_path.with_name(PREVIOUS_NAME), map_location=dev)
+    if state is not None:
         for key, value in identity.items():
             if state[key] != value:
                 raise ValueError(
@@ -216,6 +219,7 @@ def train(
                 "versions": versions(),
             },
             ckpt_path,
+            previous=ckpt_path.with_name(PREVIOUS_NAME),
         )
 
     transform_s = data.transform_s
