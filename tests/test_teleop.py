@@ -101,6 +101,8 @@ def test_closing_the_window_at_once_writes_an_empty_dataset(tmp_path):
 def test_cli_teleop_runs_the_session(tmp_path, monkeypatch, capsys):
     frames = script([move(150, 150)], [], [key(pygame.K_SPACE)], [key(pygame.K_k)])
     monkeypatch.setattr(pygame.event, "get", frames)
+    # A live session refuses SDL's headless drivers; here the scripted events stand in for a display.
+    monkeypatch.setattr(pygame.display, "get_driver", lambda: "x11")
     out = tmp_path / "cli.mcap"
     assert main(["teleop", "--out", str(out), "--window", str(WINDOW), "--fps", "0"]) == 0
     assert "kept 1 of 1" in capsys.readouterr().out

@@ -9,11 +9,18 @@ decision is discarded, and the kept ones are written to one dataset.
 
 Every input comes from an event source (a callable returning the pygame events of one frame),
 so that a test can drive a session headlessly with `SDL_VIDEODRIVER=dummy` and scripted events.
+
+A live session (no event source given) refuses to start without a usable display: without
+one, pygame falls back to its offscreen driver, where no input ever arrives and the session
+would wait forever. An existing dataset is never replaced unless asked (`force=True`), and a
+session that kept no episode never writes over anything.
 """
 
 from __future__ import annotations
 
+import errno
 import os
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,11 +65,20 @@ class TeleopConfig:
             raise ValueError(f"fps: expected a finite number >= 0, got {self.fps!r}")
 
 
+HEADLESS_DRIVERS = ("offscreen", "dummy")
+"""SDL video drivers that show nothing and deliver no input."""
+
+
+class NoDisplayError(RuntimeError):
+    """Live teleoperation needs a display that delivers mouse and keyboard input."""
+
+
 @dataclass(frozen=True)
 class TeleopResult:
-    """What a session produced: the dataset written, and how many episodes were kept of those finished."""
+    """What a session produced: the dataset written (None when nothing was: no episode was
+    kept and `out` already existed), and how many episodes were kept of those finished."""
 
-    path: Path
+    path: Path | None
     kept: int
     finished: int
 
@@ -94,21 +110,35 @@ def window_to_world(pos: tuple[float, float], window: int, world_size: float) ->
     return np.asarray(pos, dtype=np.float64) * (world_size / window)
 
 
-def teleop(out: str | os.PathLike[str], config: TeleopConfig = TeleopConfig(), *, events: EventSource | None = None) -> TeleopResult:
+def teleop(
+    out: str | os.PathLike[str],
+    config: TeleopConfig = TeleopConfig(),
+    *,
+    events: EventSource | None = None,
+    force: bool = False,
+) -> TeleopResult:
     """Run a teleoperation session until Q or window close; write the kept episodes to `out`.
 
     `events` replaces `pygame.event.get` (a test's scripted frames); the window still opens,
-    on whatever video driver SDL has (``SDL_VIDEODRIVER=dummy`` for none).
+    on whatever video driver SDL has (``SDL_VIDEODRIVER=dummy`` for none). Without `events`
+    the session reads live input and needs a real display.
+
+    Raises:
+        FileExistsError: `out` exists and `force` is False (checked before anything opens).
+        NoDisplayError: a live session without a usable display.
     """
     import gymnasium
 
     from pst.envs.pusht import WORLD_SIZE
     from pst.tasks import get_task
 
+    out = Path(out)
+    if out.exists() and not force:
+        raise FileExistsError(errno.EEXIST, "already exists; pass --force (force=True) to replace it", str(out))
     task = get_task(config.env)
-    env = gymnasium.make("pst/RustPushT-v0", render_mode="rgb_array", horizon=task.horizon)
     source = pygame.event.get if events is None else events
-    pygame.display.init()
+    _open_display(live=events is None)
+    env = gymnasium.make("pst/RustPushT-v0", render_mode="rgb_array", horizon=task.horizon)
     pygame.font.init()
     try:
         screen = pygame.display.set_mode((config.window, config.window))
@@ -165,10 +195,34 @@ def teleop(out: str | os.PathLike[str], config: TeleopConfig = TeleopConfig(), *
         pygame.display.quit()
         pygame.font.quit()
         env.close()
+    if not kept and out.exists():
+        # An empty session (closed at once, or ended by a signal) must not cost a dataset.
+        return TeleopResult(path=None, kept=0, finished=finished)
     path = write_dataset(
         out, kept, layout=task.layout, task=task.name, params=task.params(), seed=config.seed, source="teleop"
     )
     return TeleopResult(path=path, kept=len(kept), finished=finished)
+
+
+def _open_display(live: bool) -> None:
+    """Initialise pygame's display; for a live session, refuse one that cannot show a window
+    or deliver input (pygame falls back to its offscreen driver when there is no display)."""
+    where = "run pst teleop in a desktop session (or over ssh -X)"
+    no_display = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if live and sys.platform.startswith("linux") and no_display and not os.environ.get("SDL_VIDEODRIVER"):
+        # Refused before SDL probes for X11 and Wayland (and prints its own complaints).
+        raise NoDisplayError(f"teleop needs a display, but neither DISPLAY nor WAYLAND_DISPLAY is set; {where}")
+    try:
+        pygame.display.init()
+    except pygame.error as err:
+        raise NoDisplayError(f"teleop needs a display, and SDL could not open one ({err}); {where}") from None
+    driver = pygame.display.get_driver()
+    if live and driver in HEADLESS_DRIVERS:
+        pygame.display.quit()
+        raise NoDisplayError(
+            f"teleop needs a display, but SDL's video driver is {driver!r}, which shows no window and delivers "
+            f"no input; {where}"
+        )
 
 
 def _draw(screen, font, frame: np.ndarray, phase: str, steps: int, kept: int, finished: int, recorder: _Recorder) -> None:
