@@ -70,6 +70,8 @@ def build_parser() -> argparse.ArgumentParser:
     small.add_argument("--eval-id", type=int, default=None, help="ID evaluation starts (PushT: 100)")
     small.add_argument("--eval-ood", type=int, default=None, help="OOD evaluation starts (PushT: 400)")
     small.add_argument("--data-dir", default="data", help="cache of demonstration datasets (default: %(default)s)")
+    p.add_argument("--debug", action="store_true",
+                   help="show the traceback of an error instead of one line (also: PST_DEBUG=1)")  # fmt: skip
     return p
 
 
@@ -87,12 +89,20 @@ def main(argv: list[str] | None = None) -> int:
         )  # fmt: skip
     except ValueError as e:
         parser.error(str(e))
+    from pst.cli import debug_requested, report_errors
+
     out = args.out or Path("runs") / f"{args.env}-{args.policy}-{time.strftime('%Y%m%d-%H%M%S')}"
     command = shlex.join(["python", "train.py", *argv])
     print(f"run directory: {out}")
-    results = pipeline.run(cfg, out, command=command)
-    print(pipeline.summary_screen(results, out))
-    return 0
+
+    def work() -> int:
+        results = pipeline.run(cfg, out, command=command)
+        print(pipeline.summary_screen(results, out))
+        return 0
+
+    # One line on stderr per mistake (exit 2) or failure (exit 1); --debug shows the traceback.
+    paths = {"--out": out, "--data-dir": args.data_dir}
+    return report_errors("train.py", work, paths=paths, debug=debug_requested(args.debug))
 
 
 if __name__ == "__main__":

@@ -42,16 +42,18 @@ def write_atomic(
     return path
 
 
-def read_json(path: str | os.PathLike, what: str = "file") -> Any:
-    """The JSON document at `path`; a file that is not one raises ValueError naming it and
-    saying what to do (`what` says what the file is, e.g. "run configuration")."""
+def read_json(path: str | os.PathLike, what: str = "JSON file", *, expect: type | None = None,
+              hint: str = "delete it to start afresh") -> Any:  # fmt: skip
+    """The JSON document at `path` (of type `expect`, if given). A file that is not one raises
+    ValueError naming it, saying what it is (`what`) and what to do (`hint`)."""
     path = Path(path)
     try:
-        return json.loads(path.read_text())
+        payload = json.loads(path.read_bytes())
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(
-            f"{path}: damaged {what}, not valid JSON ({err}); delete it to start afresh"
-        ) from None
+        raise ValueError(f"{path}: damaged {what}, not valid JSON ({err}); {hint}") from None
+    if expect is not None and not isinstance(payload, expect):
+        raise ValueError(f"{path}: damaged {what}, a JSON {type(payload).__name__} where a {expect.__name__} belongs; {hint}")
+    return payload
 
 
 def write_json_atomic(path: str | os.PathLike, payload: Any) -> Path:

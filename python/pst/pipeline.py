@@ -26,7 +26,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from pst.fileio import write_json_atomic
+from pst.fileio import read_json, write_json_atomic
 from pst.eval.report import episode_records, summary, write_report
 from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
@@ -237,11 +237,15 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
     A cached file must come from the same task, count, seed and task parameters; anything else
     raises ValueError.
     """
+    from pst.data.dataset import DatasetError
     from pst.data.demos import collect_demos, load_demos
 
     path = dataset_path(cfg)
     if path.exists():
-        episodes = load_demos(task, cfg.demos, cfg.demo_seed, path)
+        try:
+            episodes = load_demos(task, cfg.demos, cfg.demo_seed, path)
+        except DatasetError as err:
+            raise DatasetError(f"{err}; it is a cached dataset: delete it to collect the demonstrations again") from None
         log(f"collect: reusing {len(episodes)} demonstrations from {path}")
         return episodes
     log(f"collect: {cfg.demos} expert demonstrations (seed {cfg.demo_seed}) -> {path}")
@@ -256,7 +260,7 @@ def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
     if not path.exists():
         write_json_atomic(path, mine)
         return
-    stored = json.loads(path.read_text())
+    stored = read_json(path, "run configuration", expect=dict, hint=f"delete it, or use another --out than {run_dir}")
     where = ("device", "data_dir")
     diff = sorted(k for k in set(stored) | set(mine) if k not in where and stored.get(k) != mine.get(k))
     if diff:
