@@ -104,9 +104,39 @@ def test_diffusion_full_size_has_about_nine_million_parameters():
     policy = make_policy(DiffusionConfig(), d_in=16, d_out=2)
     n = sum(p.numel() for p in policy.parameters())
     assert 8.9e6 < n < 9.1e6, n
-    layers = policy.model.decoder.layers
-    assert len(layers) == 8 and layers[0].self_attn.num_heads == 4 and layers[0].self_attn.embed_dim == 256
-    assert layers[0].linear1.out_features == 1024 and layers[0].dropout.p == 0.01 and layers[0].norm_first
+    layers = policy.model.layers
+    assert len(layers) == 8 and layers[0].self_attn.n_heads == 4 and layers[0].self_attn.q_proj.in_features == 256
+    assert layers[0].ff[0].out_features == 1024 and layers[0].dropout.p == 0.01 and layers[0].self_attn.dropout == 0.01
+
+
+def test_decoder_layer_computes_what_torch_pre_ln_decoder_layer_computes():
+    # Chi et al. use nn.TransformerDecoderLayer(norm_first=True, activation="gelu"); ours is
+    # written out for torch.compile. With the same weights and masks they must agree.
+    from pst.policies.transformer import DecoderLayer
+
+    torch.manual_seed(0)
+    d, h = 32, 4
+    ours = DecoderLayer(d, h, dropout=0.0).eval()
+    ref = nn.TransformerDecoderLayer(d, h, 4 * d, 0.0, activation="gelu", batch_first=True, norm_first=True).eval()
+    with torch.no_grad():
+        for mine, theirs in ((ours.self_attn, ref.self_attn), (ours.cross_attn, ref.multihead_attn)):
+            theirs.in_proj_weight.copy_(torch.cat([mine.q_proj.weight, mine.kv_proj.weight]))
+            theirs.in_proj_bias.copy_(torch.cat([mine.q_proj.bias, mine.kv_proj.bias]))
+            theirs.out_proj.weight.copy_(mine.out_proj.weight)
+            theirs.out_proj.bias.copy_(mine.out_proj.bias)
+        for mine, theirs in ((ours.ff[0], ref.linear1), (ours.ff[3], ref.linear2)):
+            theirs.weight.copy_(mine.weight)
+            theirs.bias.copy_(mine.bias)
+        for mine, theirs in ((ours.norm1, ref.norm1), (ours.norm2, ref.norm2), (ours.norm3, ref.norm3)):
+            mine.weight.normal_()
+            mine.bias.normal_()
+            theirs.load_state_dict(mine.state_dict())
+    x, memory = torch.randn(3, 6, d), torch.randn(3, 3, d)
+    self_mask = torch.tril(torch.ones(6, 6, dtype=torch.bool))
+    memory_mask = torch.rand(6, 3) > 0.3
+    memory_mask[:, 0] = True
+    expected = ref(x, memory, tgt_mask=~self_mask, memory_mask=~memory_mask)
+    torch.testing.assert_close(ours(x, memory, self_mask, memory_mask), expected, atol=1e-5, rtol=1e-5)
 
 
 def test_diffusion_schedulers_follow_chi_et_al():
@@ -130,8 +160,8 @@ def test_diffusion_weight_decay_only_on_linear_and_attention_weights():
     assert decay | no_decay == set(names.values()) and not decay & no_decay
     assert all(n.endswith("weight") and "norm" not in n for n in decay)
     assert {"model.pos_emb", "model.cond_pos_emb", "model.ln_f.weight"} <= no_decay
-    assert "model.decoder.layers.0.self_attn.in_proj_weight" in decay
-    assert "model.decoder.layers.0.multihead_attn.out_proj.weight" in decay
+    assert "model.layers.0.self_attn.kv_proj.weight" in decay
+    assert "model.layers.0.cross_attn.out_proj.weight" in decay
     assert all(("bias" in n or "norm" in n or "ln_f" in n or "pos_emb" in n) for n in no_decay)
 
 

@@ -71,7 +71,8 @@ class DiffusionPolicy(Policy):
         # set_timesteps mutates the scheduler; it is idempotent for a fixed step count.
         self.sampler.set_timesteps(self.config.num_inference_steps, device=x.device)
         for t in self.sampler.timesteps:
-            out = self.model(sample, t, cond)
+            # Under bf16 autocast the network's output is bf16; the sampler's update stays fp32.
+            out = self.model(sample, t, cond).float()
             sample = self.sampler.step(out, t, sample, generator=generator).prev_sample
         return sample
 

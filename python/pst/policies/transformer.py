@@ -5,6 +5,11 @@ Encoder-decoder: the condition tokens (one diffusion-time token, then one token 
 observation step) pass an encoder (a 2-layer Mish MLP, or transformer layers); the noisy
 action chunk, one token per step, is decoded with self-attention over the chunk and
 cross-attention onto the condition tokens. Pre-LayerNorm layers, GELU, feed-forward 4x.
+
+The layers compute what `nn.TransformerDecoderLayer(norm_first=True)` computes (Chi et al.'s
+choice), written out over `F.scaled_dot_product_attention`: torch's own layers break
+`torch.compile`'s graph at every call (they inspect the mask's values to detect causality),
+and this one does not, so the whole denoiser compiles into one graph.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -27,6 +33,72 @@ class SinusoidalPosEmb(nn.Module):
         freq = torch.exp(torch.arange(half, device=t.device) * -(math.log(10000.0) / (half - 1)))
         arg = t.float()[:, None] * freq[None, :]
         return torch.cat((arg.sin(), arg.cos()), dim=-1)
+
+
+class Attention(nn.Module):
+    """Multi-head attention of `x (B, T_q, d)` onto `context (B, T_k, d)`; `mask (T_q, T_k)`
+    is True where attention is allowed, None for all. `dropout` acts on the attention weights."""
+
+    def __init__(self, d_model: int, n_heads: int, dropout: float):
+        super().__init__()
+        self.n_heads = n_heads
+        self.dropout = dropout
+        self.q_proj = nn.Linear(d_model, d_model)
+        self.kv_proj = nn.Linear(d_model, 2 * d_model)
+        self.out_proj = nn.Linear(d_model, d_model)
+
+    def forward(self, x: torch.Tensor, context: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        b, t_q, d = x.shape
+        h = self.n_heads
+        q = self.q_proj(x).view(b, t_q, h, d // h).transpose(1, 2)
+        k, v = self.kv_proj(context).view(b, context.shape[1], 2, h, d // h).permute(2, 0, 3, 1, 4)
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0)
+        return self.out_proj(y.transpose(1, 2).reshape(b, t_q, d))
+
+
+class DecoderLayer(nn.Module):
+    """Pre-LN decoder layer: self-attention over the action tokens, cross-attention onto the
+    condition tokens, a 4x GELU feed-forward; dropout on each residual branch as in torch's
+    `TransformerDecoderLayer`."""
+
+    def __init__(self, d_model: int, n_heads: int, dropout: float):
+        super().__init__()
+        self.norm1 = nn.LayerNorm(d_model)
+        self.self_attn = Attention(d_model, n_heads, dropout)
+        self.norm2 = nn.LayerNorm(d_model)
+        self.cross_attn = Attention(d_model, n_heads, dropout)
+        self.norm3 = nn.LayerNorm(d_model)
+        self.ff = nn.Sequential(
+            nn.Linear(d_model, 4 * d_model), nn.GELU(), nn.Dropout(dropout), nn.Linear(4 * d_model, d_model)
+        )
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(
+        self, x: torch.Tensor, memory: torch.Tensor, self_mask: torch.Tensor | None, memory_mask: torch.Tensor | None
+    ) -> torch.Tensor:
+        h = self.norm1(x)
+        x = x + self.dropout(self.self_attn(h, h, self_mask))
+        x = x + self.dropout(self.cross_attn(self.norm2(x), memory, memory_mask))
+        return x + self.dropout(self.ff(self.norm3(x)))
+
+
+class EncoderLayer(nn.Module):
+    """Pre-LN encoder layer over the condition tokens (no mask)."""
+
+    def __init__(self, d_model: int, n_heads: int, dropout: float):
+        super().__init__()
+        self.norm1 = nn.LayerNorm(d_model)
+        self.self_attn = Attention(d_model, n_heads, dropout)
+        self.norm2 = nn.LayerNorm(d_model)
+        self.ff = nn.Sequential(
+            nn.Linear(d_model, 4 * d_model), nn.GELU(), nn.Dropout(dropout), nn.Linear(4 * d_model, d_model)
+        )
+        self.dropout = nn.Dropout(dropout)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.norm1(x)
+        x = x + self.dropout(self.self_attn(h, h, None))
+        return x + self.dropout(self.ff(self.norm2(x)))
 
 
 class TransformerForDiffusion(nn.Module):
@@ -70,26 +142,19 @@ class TransformerForDiffusion(nn.Module):
         self.cond_obs_emb = nn.Linear(cond_dim, d_model)
         self.cond_pos_emb = nn.Parameter(torch.zeros(1, t_cond, d_model))
         if n_cond_layers > 0:
-            enc_layer = nn.TransformerEncoderLayer(
-                d_model, n_heads, 4 * d_model, attn_dropout, activation="gelu", batch_first=True, norm_first=True
+            self.encoder: nn.Module = nn.Sequential(
+                *(EncoderLayer(d_model, n_heads, attn_dropout) for _ in range(n_cond_layers))
             )
-            self.encoder: nn.Module = nn.TransformerEncoder(enc_layer, n_cond_layers, enable_nested_tensor=False)
         else:
             self.encoder = nn.Sequential(nn.Linear(d_model, 4 * d_model), nn.Mish(), nn.Linear(4 * d_model, d_model))
-        # Pre-LN ("norm_first") is what keeps this deep decoder stable (Chi et al.).
-        dec_layer = nn.TransformerDecoderLayer(
-            d_model, n_heads, 4 * d_model, attn_dropout, activation="gelu", batch_first=True, norm_first=True
-        )
-        self.decoder = nn.TransformerDecoder(dec_layer, n_layers)
+        # Pre-LN is what keeps this deep decoder stable (Chi et al.).
+        self.layers = nn.ModuleList(DecoderLayer(d_model, n_heads, attn_dropout) for _ in range(n_layers))
         if causal_attn:
-            # Additive masks: 0 where attention is allowed, -inf where it is not.
-            tgt = torch.tril(torch.ones(horizon, horizon, dtype=torch.bool))
             k, s = torch.meshgrid(torch.arange(horizon), torch.arange(t_cond), indexing="ij")
-            mem = k >= s - 1
-            self.register_buffer("tgt_mask", _additive(tgt), persistent=False)
-            self.register_buffer("memory_mask", _additive(mem), persistent=False)
+            self.register_buffer("self_mask", torch.tril(torch.ones(horizon, horizon, dtype=torch.bool)), persistent=False)
+            self.register_buffer("memory_mask", k >= s - 1, persistent=False)
         else:
-            self.tgt_mask = None
+            self.self_mask = None
             self.memory_mask = None
         self.ln_f = nn.LayerNorm(d_model)
         self.head = nn.Linear(d_model, action_dim)
@@ -105,25 +170,18 @@ class TransformerForDiffusion(nn.Module):
         cond_tokens = torch.cat([self.time_emb(timestep)[:, None, :], self.cond_obs_emb(cond)], dim=1)
         memory = self.encoder(self.drop(cond_tokens + self.cond_pos_emb))
         x = self.drop(self.input_emb(sample) + self.pos_emb)
-        x = self.decoder(tgt=x, memory=memory, tgt_mask=self.tgt_mask, memory_mask=self.memory_mask)
+        for layer in self.layers:
+            x = layer(x, memory, self.self_mask, self.memory_mask)
         return self.head(self.ln_f(x))
 
     def optim_groups(self, weight_decay: float) -> list[dict]:
-        """AdamW groups as Chi et al. build them: decay on the weights of linear and
-        attention layers, none on biases, LayerNorms and positional embeddings."""
+        """AdamW groups as Chi et al. build them: decay on the weights of linear layers
+        (attention projections included), none on biases, LayerNorms and positional embeddings."""
         decay, no_decay = [], []
         for module in self.modules():
             for name, p in module.named_parameters(recurse=False):
-                is_weight = name.endswith("weight") and not name.startswith("bias")
-                if is_weight and isinstance(module, (nn.Linear, nn.MultiheadAttention)):
-                    decay.append(p)
-                else:
-                    no_decay.append(p)
+                (decay if name == "weight" and isinstance(module, nn.Linear) else no_decay).append(p)
         return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
-
-
-def _additive(allowed: torch.Tensor) -> torch.Tensor:
-    return torch.zeros(allowed.shape).masked_fill(~allowed, float("-inf"))
 
 
 def _init_weights(module: nn.Module) -> None:
@@ -131,13 +189,6 @@ def _init_weights(module: nn.Module) -> None:
         nn.init.normal_(module.weight, mean=0.0, std=0.02)
         if module.bias is not None:
             nn.init.zeros_(module.bias)
-    elif isinstance(module, nn.MultiheadAttention):
-        for name in ("in_proj_weight", "q_proj_weight", "k_proj_weight", "v_proj_weight"):
-            if getattr(module, name) is not None:
-                nn.init.normal_(getattr(module, name), mean=0.0, std=0.02)
-        for name in ("in_proj_bias", "bias_k", "bias_v"):
-            if getattr(module, name) is not None:
-                nn.init.zeros_(getattr(module, name))
     elif isinstance(module, nn.LayerNorm):
         nn.init.zeros_(module.bias)
         nn.init.ones_(module.weight)

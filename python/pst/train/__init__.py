@@ -3,7 +3,8 @@
 from pst.train.agent import Agent
 from pst.train.checkpoint import load_checkpoint
 from pst.train.config import PolicyType, TrainConfig, paper_config
-from pst.train.loop import CHECKPOINT_NAME, RUN_JSON_NAME, TrainResult, resolve_device, train
+from pst.device import resolve_device
+from pst.train.loop import CHECKPOINT_NAME, RUN_JSON_NAME, TrainResult, train
 
 __all__ = [
     "Agent",

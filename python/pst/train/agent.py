@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 
 import numpy as np
 import torch
 
+from pst.device import autocast, resolve_device, resolve_precision
 from pst.policies import Normalizer, Policy, make_policy
 from pst.train.checkpoint import load_checkpoint
 from pst.train.config import TrainConfig
-from pst.train.loop import resolve_device
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
 
@@ -39,9 +40,11 @@ class Agent:
         n_action_steps: int,
         *,
         device: str = "auto",
+        precision: str = "fp32",
         seed: int = 0,
     ):
         self.device = resolve_device(device)
+        self.precision = resolve_precision(precision, self.device)
         self.policy = policy.to(self.device).eval()
         self.x_norm = x_norm.to(self.device)
         self.y_norm = y_norm.to(self.device)
@@ -55,7 +58,14 @@ class Agent:
 
     @classmethod
     def from_checkpoint(
-        cls, path: str | os.PathLike, device: str = "auto", *, use_ema: bool = True, seed: int = 0
+        cls,
+        path: str | os.PathLike,
+        device: str = "auto",
+        *,
+        use_ema: bool = True,
+        seed: int = 0,
+        precision: str | None = None,
+        num_inference_steps: int | None = None,
     ) -> "Agent":
         """The agent of a training checkpoint (`last.pt`).
 
@@ -64,9 +74,15 @@ class Agent:
             device: `auto` (CUDA if available), `cpu`, `cuda`, ...
             use_ema: act with the EMA weights when the run kept an EMA (Diffusion Policy).
             seed: seeds the sampling noise of diffusion policies (see `reset`).
+            precision: `fp32`, `bf16` or `auto` for inference; None: the run's training precision.
+            num_inference_steps: denoising steps of a diffusion policy; None: the checkpoint's.
         """
         state = load_checkpoint(path)
         config = TrainConfig.from_dict(state["train_config"])
+        if num_inference_steps is not None:
+            if config.policy.type != "diffusion":
+                raise ValueError("num_inference_steps: only a diffusion policy denoises")
+            config = replace(config, policy=replace(config.policy, num_inference_steps=num_inference_steps))
         space = ProblemSpace.from_dict(state["space"])
         policy = make_policy(config.policy, state["dims"]["d_in"], state["dims"]["d_out"])
         weights = state["ema"]["model"] if use_ema and state["ema"] is not None else state["model"]
@@ -78,6 +94,7 @@ class Agent:
             space,
             config.policy.n_action_steps,
             device=device,
+            precision=config.precision if precision is None else precision,
             seed=seed,
         )
 
@@ -92,8 +109,9 @@ class Agent:
             raise ValueError(f"obs_history: expected leading shape (B, T_X={self.history}), got ee {obs_history.ee.shape}")
         x = torch.from_numpy(np.asarray(self.space.transform_obs(obs_history), dtype=np.float32)).to(self.device)
         with torch.no_grad():
-            pred = self.policy.predict_action_chunk(self.x_norm.normalize(x), generator=self._generator)
-            pred = self.y_norm.unnormalize(pred)
+            with autocast(self.device, self.precision):
+                pred = self.policy.predict_action_chunk(self.x_norm.normalize(x), generator=self._generator)
+            pred = self.y_norm.unnormalize(pred.float())
         actions = self.space.inverse_action(obs_history, pred.double().cpu().numpy())
         # The chunk starts at the oldest observation step; execution starts at the current one.
         start = self.history - 1

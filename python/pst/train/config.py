@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import Literal
 
+from pst.device import PRECISIONS, Precision
 from pst.policies.config import DiffusionConfig, MLPConfig, PolicyConfig, config_from_dict
 
 PolicyType = Literal["mlp", "diffusion"]
@@ -23,10 +24,15 @@ class TrainConfig:
     an epoch holds the remainder."""
     checkpoint_every: int = 50
     """Epochs between checkpoints; the last epoch always writes one."""
+    precision: Precision = "fp32"
+    """Forward passes in `fp32`, or under bf16 autocast (`bf16`; `auto`: bf16 where the device
+    computes it natively), with fp32 weights and optimiser state either way (`pst.device`)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.policy, (MLPConfig, DiffusionConfig)):
             raise ValueError(f"policy: expected MLPConfig or DiffusionConfig, got {type(self.policy).__name__}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision: expected one of {', '.join(PRECISIONS)}, got {self.precision!r}")
         for name in ("epochs", "batch_size", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name}: expected >= 1, got {getattr(self, name)}")

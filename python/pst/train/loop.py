@@ -31,6 +31,7 @@ from tqdm.auto import tqdm
 
 from pst.data.episode import Episode
 from pst.data.windows import WindowDataset, make_dataset
+from pst.device import autocast, resolve_device, resolve_precision
 from pst.fileio import write_json_atomic
 from pst.policies import Normalizer, make_policy
 from pst.train.checkpoint import CHECKPOINT_FORMAT, PREVIOUS_NAME, load_resumable, save_checkpoint, versions
@@ -69,16 +70,6 @@ class TrainResult:
     steps: int
     transform_s: float
     train_s: float
-
-
-def resolve_device(device: str) -> torch.device:
-    """`auto` is CUDA when available, else the CPU."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(device)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device: {device!r} requested but CUDA is not available")
-    return dev
 
 
 def seed_everything(seed: int) -> None:
@@ -134,6 +125,7 @@ def train(
             f"space: history, chunk = {space.history}, {space.chunk} but the policy config has {pcfg.history}, {pcfg.chunk}"
         )
     dev = resolve_device(device)
+    precision = resolve_precision(config.precision, dev)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, json_path = out_dir / CHECKPOINT_NAME, out_dir / RUN_JSON_NAME
@@ -192,6 +184,7 @@ def train(
         **identity,
         "versions": versions(),
         "device": str(dev),
+        "precision": precision,
         "dims": {"d_in": d_in, "d_out": d_out},
         "feature_names": list(data.feature_names),
         "n_episodes": len(episodes),
@@ -240,7 +233,8 @@ def train(
         total = torch.zeros((), device=dev)
         for i in range(0, n, config.batch_size):
             idx = perm[i : i + config.batch_size]
-            loss, _ = policy({"x": x[idx], "y": y[idx]})
+            with autocast(dev, precision):
+                loss, _ = policy({"x": x[idx], "y": y[idx]})
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
