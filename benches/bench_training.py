@@ -30,6 +30,8 @@ import numpy as np
 import torch
 
 from pst.data.episode import Episode
+from pst.device import autocast
+from pst.pipeline import make_run_config
 from pst.data.windows import make_dataset
 from pst.policies import make_policy
 from pst.train import TrainConfig, paper_config, resolve_device, train
@@ -65,21 +67,27 @@ def now() -> tuple[float, float]:
 
 class BareLoop:
     """Forward, backward and optimiser step alone: the same policy, optimiser and batch size
-    on fixed pre-normalised random tensors."""
+    on fixed pre-normalised random tensors, at a precision (`fp32`, `bf16`), optionally with the
+    denoiser compiled by `torch.compile`."""
 
-    def __init__(self, cfg: TrainConfig, space: ProblemSpace, device: str):
+    def __init__(self, cfg: TrainConfig, space: ProblemSpace, device: str, precision: str = "fp32", compiled: bool = False):
+        torch.manual_seed(0)
         self.policy = make_policy(cfg.policy, space.input_dim, space.action_dim).to(device).train()
+        if compiled:
+            self.policy.model = torch.compile(self.policy.model)
         self.opt = self.policy.make_optimizer()
         self.x = torch.randn(cfg.batch_size, space.input_dim, device=device)
         self.y = torch.rand(cfg.batch_size, space.chunk, space.action_dim, device=device) * 2 - 1
         self.device = device
+        self.autocast = lambda: autocast(torch.device(device), precision)
         self.run(2)
 
     def run(self, steps: int) -> tuple[float, float]:
         """Wall and CPU seconds of `steps` steps."""
         t0 = now()
         for _ in range(steps):
-            loss, _ = self.policy({"x": self.x, "y": self.y})
+            with self.autocast():
+                loss, _ = self.policy({"x": self.x, "y": self.y})
             self.opt.zero_grad(set_to_none=True)
             loss.backward()
             self.opt.step()
@@ -149,10 +157,32 @@ def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, devi
           f"of one epoch, {100 * transform_s / (transform_s + run_s):.5f}% of the paper run")
 
 
+def bench_precision(name: str, cfg: TrainConfig, steps: int, device: str, compiled: bool) -> None:
+    """Steps/s of the bare loop in fp32, under bf16 autocast and (optionally) compiled bf16,
+    interleaved in rounds so that every variant sees the same machine load."""
+    space = space_for(cfg.policy.history, cfg.policy.chunk)
+    variants = {"fp32": BareLoop(cfg, space, device, "fp32"), "bf16": BareLoop(cfg, space, device, "bf16")}
+    if compiled:
+        variants["bf16 compiled"] = BareLoop(cfg, space, device, "bf16", compiled=True)
+        variants["fp32 compiled"] = BareLoop(cfg, space, device, "fp32", compiled=True)
+    per_round = max(1, steps // 5)
+    wall: dict[str, list[float]] = {k: [] for k in variants}
+    for _ in range(5):
+        for key, loop in variants.items():
+            wall[key].append(loop.run(per_round)[0] / per_round)
+    base = float(np.median(wall["fp32"]))
+    print(f"{name}: batch {cfg.batch_size}, 5 interleaved rounds x {per_round} steps, median wall per step")
+    for key, times in wall.items():
+        t = float(np.median(times))
+        print(f"  {key:<14} {1 / t:8.2f} steps/s   {1e3 * t:8.1f} ms/step   {base / t:5.2f}x fp32")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--mlp-steps", type=int, default=45, help="MLP optimiser steps timed (batch 1024)")
     ap.add_argument("--dp-steps", type=int, default=3, help="Diffusion Policy optimiser steps timed (batch 256)")
+    ap.add_argument("--precision-steps", type=int, default=10, help="steps per variant of the fp32/bf16 comparison")
+    ap.add_argument("--compile", action="store_true", help="also time torch.compile'd denoisers (minutes to compile)")
     ap.add_argument("--episodes", type=int, default=200, help="synthetic demonstrations (the paper: 200)")
     ap.add_argument("--length", type=int, default=150, help="steps per demonstration")
     ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
@@ -166,6 +196,10 @@ def main() -> None:
           f"load average {os.getloadavg()[0]:.1f}")
     bench("MLP (5 x 512)", paper_config("mlp", "rust-pusht"), episodes, args.mlp_steps, device)
     bench("Diffusion Policy (8 layers, width 256)", paper_config("diffusion", "rust-pusht"), episodes, args.dp_steps, device)
+    default_dp = make_run_config("rust-pusht", "diffusion").train
+    bench("Diffusion Policy, default profile", default_dp, episodes, 45, device)
+    bench_precision("DP precision, the paper's size (8 x 256)", paper_config("diffusion", "rust-pusht"), args.precision_steps, device, args.compile)
+    bench_precision("DP precision, default profile (4 x 64)", default_dp, 5 * args.precision_steps, device, args.compile)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

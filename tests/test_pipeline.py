@@ -148,7 +148,19 @@ def test_profiles_resolve_to_the_paper_or_the_quick_values():
     # The quick profile changes only training length and batch: the network is the paper's.
     assert quick.train.policy == paper.train.policy
     dq = make_run_config("rust-pusht", "diffusion", "default", task=task)
-    assert dq.train.policy.num_inference_steps == pipeline.QUICK["diffusion"].num_inference_steps
+    dq_paper = make_run_config("rust-pusht", "diffusion", "paper", task=task).train.policy
+    q = pipeline.QUICK["diffusion"]
+    assert (dq.train.epochs, dq.train.batch_size, len(dq.seeds), dq.train.precision) == (q.epochs, 128, 3, "fp32")
+    assert (dq.demos, dq.eval_id, dq.eval_ood) == (task.n_demos, task.n_eval_id, task.n_eval_ood)
+    # The CPU recipe as documented (docs/RESULTS.md): a smaller transformer with a condition
+    # encoder, clean-sample prediction at lr 1e-3, DDIM 8 at evaluation; the rest is the paper's.
+    p = dq.train.policy
+    assert (p.n_layers, p.d_model, p.n_cond_layers, p.attn_dropout) == (4, 64, 2, 0.0)
+    assert (p.prediction_type, p.lr, p.weight_decay, p.warmup_steps) == ("sample", 1e-3, 1e-3, 200)
+    assert (p.sampler, p.num_inference_steps) == ("ddim", 8)
+    differs = {f for f in p.__dataclass_fields__ if getattr(p, f) != getattr(dq_paper, f)}
+    assert differs == set(q.policy)
+    assert (p.history, p.chunk, p.n_action_steps, p.num_train_timesteps) == (2, 16, 8, 100)
 
 
 def test_explicit_options_override_the_profile():

@@ -60,18 +60,41 @@ class QuickProfile:
     eval_id: int | None = None
     """ID evaluation starts; None: the task's paper count (so for `eval_ood`)."""
     eval_ood: int | None = None
-    num_inference_steps: int | None = None
-    """Denoising steps of the Diffusion Policy at evaluation; None: the paper's."""
-    sampler: Literal["ddpm", "ddim"] | None = None
+    policy: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Fields of the policy config that differ from the paper's, e.g. a smaller network."""
+    precision: str = "fp32"
+    """`TrainConfig.precision` of the profile."""
+    checkpoint_every: int | None = None
+    """Epochs between checkpoints; None: the paper configuration's."""
 
 
 QUICK: dict[PolicyKind, QuickProfile] = {
     "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3),
-    # A 9 M-parameter transformer: on 2 CPU cores one optimiser step of 256 samples takes seconds
-    # and one DDIM step on 500 starts about 2 s, so this profile is a preview of the pipeline,
-    # not a reproduction; `--profile paper --device cuda` is the real experiment.
+    # The paper's 9 M-parameter transformer at lr 1e-4 with noise prediction learns nothing in
+    # the few thousand optimiser steps a 2-core CPU affords (docs/RESULTS.md, "A Diffusion Policy
+    # on a CPU"); this profile is the measured recipe that does. What differs from the paper:
     "diffusion": QuickProfile(
-        epochs=2, batch_size=256, seeds=1, demos=50, eval_id=20, eval_ood=80, num_inference_steps=8, sampler="ddim"
+        epochs=80,
+        batch_size=128,
+        seeds=3,
+        checkpoint_every=10,
+        policy={
+            "n_layers": 4,
+            "d_model": 64,
+            # A transformer encoder over the condition tokens (Chi et al.'s own option), in place
+            # of their per-token MLP: the observation reaches the decoder from the first steps.
+            "n_cond_layers": 2,
+            # Regress the clean chunk, not the noise, at a 10x learning rate: what learns in a few
+            # thousand steps (noise prediction at lr 1e-4 stays flat).
+            "prediction_type": "sample",
+            "lr": 1e-3,
+            "weight_decay": 1e-3,
+            "warmup_steps": 200,
+            # Dropout 0.01 cost a quarter of each CPU step (Bernoulli masks) for no measurable gain.
+            "attn_dropout": 0.0,
+            "sampler": "ddim",
+            "num_inference_steps": 8,
+        },
     ),
 }
 
@@ -188,10 +211,14 @@ def make_run_config(
         n_seeds, n_demos = PAPER_SEEDS[policy], task.n_demos
     else:
         quick = QUICK_TASK.get((env, policy), QUICK[policy])
-        train = dataclasses.replace(train, epochs=quick.epochs, batch_size=quick.batch_size)
-        if quick.num_inference_steps is not None:
-            sampling = {"num_inference_steps": quick.num_inference_steps, "sampler": quick.sampler}
-            train = dataclasses.replace(train, policy=dataclasses.replace(train.policy, **sampling))
+        train = dataclasses.replace(
+            train,
+            epochs=quick.epochs,
+            batch_size=quick.batch_size,
+            precision=quick.precision,
+            checkpoint_every=quick.checkpoint_every or train.checkpoint_every,
+            policy=dataclasses.replace(train.policy, **quick.policy),
+        )
         n_seeds, n_demos = quick.seeds, quick.demos or task.n_demos
         n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
     if epochs is not None:

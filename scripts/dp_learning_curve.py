@@ -1,0 +1,156 @@
+#!/usr/bin/env python
+"""Learning curve of the Diffusion Policy on PushT: ID success against optimiser steps.
+
+Trains one DP through `pst.train.train` (the real loop) on the task's expert demonstrations
+and, every `--eval-every` epochs, rolls out the checkpoint's EMA policy on a fixed set of ID
+starts (seeded, the same for every variant). One JSON line per evaluation goes to `--log`;
+the variants of a study are separate invocations with their own `--tag`, and
+`--plot` draws every variant of a log into one figure.
+
+    python scripts/dp_learning_curve.py --tag L4-D128-b256-sample-lr1e-3 --layers 4 --width 128 \
+        --batch 256 --prediction sample --lr 1e-3 --epochs 60 --eval-every 10 --log curve.jsonl
+    python scripts/dp_learning_curve.py --plot curve.jsonl --out docs/figures/dp-learning-curve.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+
+def train_and_log(args: argparse.Namespace) -> None:
+    import torch
+
+    from pst.eval.sets import make_eval_sets
+    from pst.pipeline import evaluate_checkpoint
+    from pst.tasks import get_task
+    from pst.train import TrainConfig, paper_config, train
+
+    torch.set_num_threads(args.threads)
+    task = get_task("rust-pusht")
+    demos_path = Path(args.data_dir) / f"rust-pusht-{args.demos}-0.mcap"
+    from pst.data.demos import collect_demos, load_demos
+
+    episodes = load_demos(task, args.demos, 0, demos_path) if demos_path.exists() else collect_demos(task, args.demos, 0, demos_path)
+    sets = make_eval_sets(task, args.eval_id, 1, seed=1000)
+    id_sets = replace(sets, ood=sets.ood[:0])
+    base = paper_config("diffusion", "rust-pusht").policy
+    policy = replace(
+        base,
+        n_layers=args.layers,
+        d_model=args.width,
+        n_heads=args.heads,
+        attn_dropout=args.dropout,
+        prediction_type=args.prediction,
+        lr=args.lr,
+        warmup_steps=args.warmup,
+        num_train_timesteps=args.train_timesteps,
+        num_inference_steps=args.inference_steps,
+        sampler="ddim",
+        normalization=args.normalization,
+        clip_sample=args.normalization == "minmax",
+        ema=not args.no_ema,
+        weight_decay=args.weight_decay,
+        n_cond_layers=args.cond_layers,
+    )
+    cfg = TrainConfig(
+        policy=policy, epochs=args.epochs, batch_size=args.batch, checkpoint_every=args.eval_every, precision=args.precision
+    )
+    space = task.problem_space(args.space, None, policy.history, policy.chunk)
+    out = Path(args.runs) / args.tag
+    log = Path(args.log)
+    t_start = time.perf_counter()
+
+    def on_epoch_end(done: int, loss: float) -> None:
+        if done % args.eval_every:
+            return
+        t0 = time.perf_counter()
+        res = evaluate_checkpoint(out / "last.pt", task, id_sets, "cpu", seed=1000)
+        rec = {
+            "tag": args.tag, "space": args.space, "epoch": done, "steps": done * steps_per_epoch, "loss": loss,
+            "id_success": float(res.success.mean()), "id_reward": float(res.final_reward.mean()),
+            "eval_s": time.perf_counter() - t0, "wall_s": time.perf_counter() - t_start,
+            "config": {"layers": args.layers, "width": args.width, "batch": args.batch, "lr": args.lr,
+                       "prediction": args.prediction, "warmup": args.warmup, "dropout": args.dropout,
+                       "train_timesteps": args.train_timesteps, "inference_steps": args.inference_steps,
+                       "precision": args.precision, "normalization": args.normalization, "ema": not args.no_ema,
+                       "weight_decay": args.weight_decay, "cond_layers": args.cond_layers},
+        }
+        with log.open("a") as f:
+            f.write(json.dumps(rec) + "\n")
+        print(json.dumps(rec), flush=True)
+
+    n_windows = sum(len(e) for e in episodes)
+    steps_per_epoch = -(-n_windows // args.batch)
+    train(cfg, episodes, space, out, seed=args.seed, device="cpu", progress=False, on_epoch_end=on_epoch_end)
+
+
+def plot(log: Path, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for tag in dict.fromkeys(r["tag"] for r in rows):
+        pts = sorted((r["steps"], r["id_success"]) for r in rows if r["tag"] == tag)
+        ax.plot(*np.array(pts).T, marker="o", label=tag)
+    ax.set_xlabel("optimiser steps")
+    ax.set_ylabel("ID success (fixed starts)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    print(f"wrote {out}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--plot", type=Path, help="draw the curves of this log and exit")
+    ap.add_argument("--out", type=Path, default=Path("dp-learning-curve.png"))
+    ap.add_argument("--tag")
+    ap.add_argument("--space", default="T2")
+    ap.add_argument("--layers", type=int, default=4)
+    ap.add_argument("--width", type=int, default=128)
+    ap.add_argument("--heads", type=int, default=4)
+    ap.add_argument("--cond-layers", type=int, default=0, help="transformer encoder layers over the condition tokens")
+    ap.add_argument("--dropout", type=float, default=0.0)
+    ap.add_argument("--batch", type=int, default=256)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--weight-decay", type=float, default=0.1, help="AdamW's, on linear weights")
+    ap.add_argument("--prediction", default="sample", choices=("epsilon", "sample"))
+    ap.add_argument("--train-timesteps", type=int, default=100)
+    ap.add_argument("--inference-steps", type=int, default=8)
+    ap.add_argument("--precision", default="auto", choices=("auto", "fp32", "bf16"))
+    ap.add_argument("--normalization", default="minmax", choices=("minmax", "standard"),
+                    help="of inputs and action targets; standard turns the sampler's clipping to [-1, 1] off")
+    ap.add_argument("--no-ema", action="store_true", help="evaluate the trained weights, not their EMA")
+    ap.add_argument("--epochs", type=int, default=60)
+    ap.add_argument("--eval-every", type=int, default=10)
+    ap.add_argument("--eval-id", type=int, default=50)
+    ap.add_argument("--demos", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--data-dir", default="data")
+    ap.add_argument("--runs", default="runs/dp-curve")
+    ap.add_argument("--log", type=Path, default=Path("runs/dp-curve/curve.jsonl"))
+    args = ap.parse_args()
+    if args.plot:
+        plot(args.plot, args.out)
+        return
+    if not args.tag:
+        ap.error("--tag is required when training")
+    args.log.parent.mkdir(parents=True, exist_ok=True)
+    train_and_log(args)
+
+
+if __name__ == "__main__":
+    main()
