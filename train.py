@@ -70,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     small.add_argument("--eval-id", type=int, default=None, help="ID evaluation starts (PushT: 100)")
     small.add_argument("--eval-ood", type=int, default=None, help="OOD evaluation starts (PushT: 400)")
     small.add_argument("--data-dir", default="data", help="cache of demonstration datasets (default: %(default)s)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="trainings at once on a CPU, one process each (default: the profile's: MLP 1, "
+                        "Diffusion Policy 2); always 1 on CUDA")  # fmt: skip
     p.add_argument("--debug", action="store_true",
                    help="show the traceback of an error instead of one line (also: PST_DEBUG=1)")  # fmt: skip
     return p
@@ -85,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = pipeline.make_run_config(
             args.env, args.policy, args.profile, spaces=args.spaces, lams=args.lam, seeds=args.seeds,
             epochs=args.epochs, demos=args.demos, eval_id=args.eval_id, eval_ood=args.eval_ood,
-            device=args.device, data_dir=args.data_dir,
+            device=args.device, data_dir=args.data_dir, workers=args.workers,
         )  # fmt: skip
     except ValueError as e:
         parser.error(str(e))

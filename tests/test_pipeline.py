@@ -279,3 +279,27 @@ def test_diffusion_policy_runs_through_the_same_pipeline(tmp_path):
     results = run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
     assert len(results["episodes"]) == 2 * 7
     assert {r["label"] for r in results["summary"]} == {"P", "T1"}
+
+
+def test_parallel_trainings_equal_sequential_ones(tmp_path):
+    import torch
+
+    base = TrainConfig(policy=MLPConfig(hidden_layers=2, hidden_dim=16), epochs=3, batch_size=16, checkpoint_every=1)
+    losses = {}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # what each worker process uses on a 2-core machine
+    try:
+        for workers in (1, 2):
+            cfg = make_run_config("toy-reach", "mlp", "paper", spaces=("P", "T2"), seeds=(0, 1), epochs=3,
+                                  data_dir=str(tmp_path / "data"), device="cpu", task=ReachTask(), base=base,
+                                  eval_id=3, eval_ood=4, workers=workers)  # fmt: skip
+            out = tmp_path / f"run-{workers}"
+            results = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+            assert len(results["episodes"]) == 4 * 7
+            losses[workers] = {p.parent.parent.name + p.parent.name: json.loads(p.read_text())["losses"]
+                               for p in sorted(out.glob("train/*/*/run.json"))}  # fmt: skip
+    finally:
+        torch.set_num_threads(threads)
+    assert len(losses[2]) == 4 and losses[1] == losses[2]
+    # The comparison can fail: the seeds do give different trainings.
+    assert losses[2]["Pseed0"] != losses[2]["Pseed1"]

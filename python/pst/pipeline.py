@@ -22,7 +22,7 @@ import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
@@ -32,6 +32,9 @@ from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.tasks.base import Task
 from pst.train.config import TrainConfig, paper_config
+
+if TYPE_CHECKING:
+    from pst.transforms.problem_space import ProblemSpace
 
 Profile = Literal["default", "paper"]
 PolicyKind = Literal["mlp", "diffusion"]
@@ -66,6 +69,8 @@ class QuickProfile:
     """`TrainConfig.precision` of the profile."""
     checkpoint_every: int | None = None
     """Epochs between checkpoints; None: the paper configuration's."""
+    workers: int = 1
+    """Trainings run at once on a CPU, each in a process of `cores // workers` torch threads."""
 
 
 QUICK: dict[PolicyKind, QuickProfile] = {
@@ -78,6 +83,10 @@ QUICK: dict[PolicyKind, QuickProfile] = {
         batch_size=128,
         seeds=3,
         checkpoint_every=10,
+        # This small transformer's matrix products are too small to keep two threads busy, and a
+        # two-thread step stalls whenever anything else takes a core: two one-thread trainings
+        # at once do more work (docs/BENCHMARKS.md, Training).
+        workers=2,
         policy={
             "n_layers": 4,
             "d_model": 64,
@@ -128,6 +137,7 @@ class RunConfig:
         n_ood_bins: equal-width OOD distance bins of the binned figure.
         device: torch device for training and evaluation (`auto`: CUDA when available).
         data_dir: where demonstration datasets are cached, shared across runs.
+        workers: trainings run at once on a CPU (one process each); 1 on CUDA.
     """
 
     env: str
@@ -145,6 +155,7 @@ class RunConfig:
     n_ood_bins: int = 5
     device: Device = "auto"
     data_dir: str = "data"
+    workers: int = 1
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -175,6 +186,7 @@ def make_run_config(
     eval_ood: int | None = None,
     device: Device = "auto",
     data_dir: str = "data",
+    workers: int | None = None,
     task: Task | None = None,
     base: TrainConfig | None = None,
 ) -> RunConfig:
@@ -207,6 +219,7 @@ def make_run_config(
     if train.policy.type != policy:
         raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
     n_eval_id, n_eval_ood = task.n_eval_id, task.n_eval_ood
+    n_workers = 1
     if profile == "paper":
         n_seeds, n_demos = PAPER_SEEDS[policy], task.n_demos
     else:
@@ -219,7 +232,7 @@ def make_run_config(
             checkpoint_every=quick.checkpoint_every or train.checkpoint_every,
             policy=dataclasses.replace(train.policy, **quick.policy),
         )
-        n_seeds, n_demos = quick.seeds, quick.demos or task.n_demos
+        n_seeds, n_demos, n_workers = quick.seeds, quick.demos or task.n_demos, quick.workers
         n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
     if epochs is not None:
         train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
@@ -239,8 +252,9 @@ def make_run_config(
         eval_ood=eval_ood if eval_ood is not None else n_eval_ood,
         device=device,
         data_dir=data_dir,
+        workers=workers if workers is not None else n_workers,
     )
-    for name in ("demos", "eval_id", "eval_ood"):
+    for name in ("demos", "eval_id", "eval_ood", "workers"):
         if getattr(cfg, name) < 1:
             raise ValueError(f"{name}: expected >= 1, got {getattr(cfg, name)}")
     return cfg
@@ -288,7 +302,7 @@ def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
         write_json_atomic(path, mine)
         return
     stored = read_json(path, "run configuration", expect=dict, hint=f"delete it, or use another --out than {run_dir}")
-    where = ("device", "data_dir")
+    where = ("device", "data_dir", "workers")
     diff = sorted(k for k in set(stored) | set(mine) if k not in where and stored.get(k) != mine.get(k))
     if diff:
         raise ValueError(
@@ -309,6 +323,96 @@ def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: st
         env.close()
 
 
+@dataclass(frozen=True)
+class TrainJob:
+    """One training of the run: its directory tag, seed, problem space and run directory."""
+
+    tag: str
+    seed: int
+    space: "ProblemSpace"
+    out_dir: Path
+
+
+_progress_queue = None
+
+
+def _init_worker(queue, threads: int) -> None:
+    global _progress_queue
+    import torch
+
+    _progress_queue = queue
+    torch.set_num_threads(threads)
+
+
+def _train_in_worker(train_cfg: TrainConfig, episodes: list, job: TrainJob, device: str) -> Path:
+    from pst.train import train
+
+    def report(done: int, loss: float) -> None:
+        _progress_queue.put((job.tag, job.seed, done))
+
+    return train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=False,
+                 on_epoch_end=report).checkpoint  # fmt: skip
+
+
+def train_all(
+    train_cfg: TrainConfig, episodes: list, jobs: list[TrainJob], *, device: str, workers: int, log=print
+) -> dict[tuple[str, int], Path]:
+    """Run (or resume) every training; `(tag, seed)` to its final checkpoint.
+
+    With `workers` > 1, that many trainings run at once, each in a process of its own with
+    `cores // workers` torch threads, and one bar counts the epochs of all of them. Each
+    training is seeded on its own, so the results do not depend on the order or the overlap
+    (only on the thread count, through floating-point summation order).
+    """
+    from tqdm.auto import tqdm
+
+    from pst.train import train
+
+    checkpoints: dict[tuple[str, int], Path] = {}
+    if workers <= 1 or len(jobs) <= 1:
+        for job in tqdm(jobs, desc="train", unit="policy", dynamic_ncols=True):
+            log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed}")
+            # An interrupted training resumes from its last checkpoint; a finished one returns at once.
+            result = train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device)
+            checkpoints[(job.tag, job.seed)] = result.checkpoint
+        return checkpoints
+
+    import multiprocessing
+    import os
+    import queue as queue_module
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # spawn: a forked child would inherit torch's OpenMP thread pool in an undefined state.
+    ctx = multiprocessing.get_context("spawn")
+    progress = ctx.Queue()
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    seen = {(job.tag, job.seed): 0 for job in jobs}
+    log(f"train: {len(jobs)} {train_cfg.policy.type} trainings, {workers} at once ({threads} torch thread(s) each)")
+    bar = tqdm(total=len(jobs) * train_cfg.epochs, desc=f"train x{workers}", unit="epoch", dynamic_ncols=True)
+
+    def drain() -> None:
+        while True:
+            try:
+                tag, seed, done = progress.get_nowait()
+            except queue_module.Empty:
+                return
+            bar.update(done - seen[(tag, seed)])
+            seen[(tag, seed)] = done
+
+    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(progress, threads)) as pool:
+        pending = {pool.submit(_train_in_worker, train_cfg, list(episodes), job, device): job for job in jobs}
+        while pending:
+            finished, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            drain()
+            for future in finished:
+                job = pending.pop(future)
+                checkpoints[(job.tag, job.seed)] = future.result()
+                log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed} finished")
+    drain()
+    bar.close()
+    return checkpoints
+
+
 def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: str = "", log=print) -> dict[str, Any]:
     """Run (or resume) the main job into the run directory `out`; returns the results.json payload.
 
@@ -317,8 +421,8 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
     """
     from tqdm.auto import tqdm
 
+    from pst.device import resolve_device
     from pst.tasks import get_task
-    from pst.train import train
 
     task = task if task is not None else get_task(cfg.env)
     if task.name != cfg.env:
@@ -343,14 +447,13 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
         return run_dir / "train" / tag / f"seed{seed}"
 
     t0 = time.perf_counter()
-    checkpoints: dict[tuple[str, int], Path] = {}
     todo = [j for j in jobs if not eval_path(j[3], j[2]).exists()]
-    for space_kind, lam, seed, tag in tqdm(todo, desc="train", unit="policy", dynamic_ncols=True):
-        log(f"train: {cfg.policy} in {tag}, seed {seed}")
-        space = task.problem_space(space_kind, lam, cfg.train.policy.history, cfg.train.policy.chunk)
-        # An interrupted training resumes from its last checkpoint; a finished one returns at once.
-        result = train(cfg.train, episodes, space, train_dir(tag, seed), seed=seed, device=cfg.device)
-        checkpoints[(tag, seed)] = result.checkpoint
+    trainings = [
+        TrainJob(tag, seed, task.problem_space(kind, lam, cfg.train.policy.history, cfg.train.policy.chunk), train_dir(tag, seed))
+        for kind, lam, seed, tag in todo
+    ]
+    workers = 1 if resolve_device(cfg.device).type == "cuda" else cfg.workers
+    checkpoints = train_all(cfg.train, episodes, trainings, device=cfg.device, workers=workers, log=log)
     timings["train"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
