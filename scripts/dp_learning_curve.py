@@ -97,15 +97,19 @@ def plot(log: Path, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for tag in dict.fromkeys(r["tag"] for r in rows):
-        pts = sorted((r["steps"], r["id_success"]) for r in rows if r["tag"] == tag)
-        ax.plot(*np.array(pts).T, marker="o", label=tag)
-    ax.set_xlabel("optimiser steps")
-    ax.set_ylabel("ID success (fixed starts)")
-    ax.set_ylim(-0.02, 1.02)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+        pts = np.array(sorted((r["steps"], r["id_success"], r["id_reward"]) for r in rows if r["tag"] == tag))
+        for ax, column in zip(axes, (1, 2)):
+            ax.plot(pts[:, 0], pts[:, column], marker="o", markersize=3, label=tag)
+    axes[0].set_ylabel("ID success (50 fixed starts)")
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[1].set_ylabel("ID final reward (px)")
+    for ax in axes:
+        ax.set_xlabel("optimiser steps")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle("Diffusion Policy on PushT, T2: learning curves of the CPU recipe's candidates")
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     print(f"wrote {out}")
