@@ -71,3 +71,18 @@ def test_trained_model_samples_actions_inside_the_demonstrated_range(tmp_path: P
     np.testing.assert_array_equal(agent.act(history), actions)
     other = Agent.from_checkpoint(res.checkpoint, device="cpu", seed=4).act(history)
     assert not np.array_equal(other, actions)
+
+
+def test_sampler_and_steps_can_be_overridden_at_load(tmp_path: Path):
+    policy = replace(TINY_DP, prediction_type="sample")
+    cfg = TrainConfig(policy=policy, epochs=1, batch_size=16)
+    res = train(cfg, episodes(n=4), pusht_like_space(policy.history, policy.chunk), tmp_path / "run", seed=0,
+                device="cpu", progress=False)  # fmt: skip
+    agent = Agent.from_checkpoint(res.checkpoint, device="cpu", sampler="ddim", num_inference_steps=2)
+    assert type(agent.policy.sampler).__name__ == "DDIMScheduler"
+    assert agent.policy.config.num_inference_steps == 2
+    # The training noise schedule is the checkpoint's.
+    assert agent.policy.noise_scheduler.config.num_train_timesteps == policy.num_train_timesteps
+    assert type(Agent.from_checkpoint(res.checkpoint, device="cpu").policy.sampler).__name__ == "DDPMScheduler"
+    with pytest.raises(ValueError, match="sampler"):
+        Agent.from_checkpoint(res.checkpoint, device="cpu", sampler="euler")

@@ -134,6 +134,11 @@ class DiffusionConfig:
             raise ValueError(f"d_model: expected a multiple of n_heads={self.n_heads}, got {self.d_model}")
         if self.n_layers < 1:
             raise ValueError(f"n_layers: expected >= 1, got {self.n_layers}")
+        if self.n_cond_layers < 0:
+            raise ValueError(f"n_cond_layers: expected >= 0, got {self.n_cond_layers}")
+        for name, allowed in (("sampler", ("ddpm", "ddim")), ("prediction_type", ("epsilon", "sample"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name}: expected one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
             raise ValueError(
                 f"num_inference_steps: expected 1..num_train_timesteps={self.num_train_timesteps}, got {self.num_inference_steps}"

@@ -66,6 +66,7 @@ class Agent:
         seed: int = 0,
         precision: str | None = None,
         num_inference_steps: int | None = None,
+        sampler: str | None = None,
     ) -> "Agent":
         """The agent of a training checkpoint (`last.pt`).
 
@@ -76,13 +77,17 @@ class Agent:
             seed: seeds the sampling noise of diffusion policies (see `reset`).
             precision: `fp32`, `bf16` or `auto` for inference; None: the run's training precision.
             num_inference_steps: denoising steps of a diffusion policy; None: the checkpoint's.
+            sampler: `ddpm` or `ddim` for a diffusion policy; None: the checkpoint's. The
+                training noise schedule is kept either way.
         """
         state = load_checkpoint(path)
         config = TrainConfig.from_dict(state["train_config"])
-        if num_inference_steps is not None:
+        sampling = {"num_inference_steps": num_inference_steps, "sampler": sampler}
+        sampling = {k: v for k, v in sampling.items() if v is not None}
+        if sampling:
             if config.policy.type != "diffusion":
-                raise ValueError("num_inference_steps: only a diffusion policy denoises")
-            config = replace(config, policy=replace(config.policy, num_inference_steps=num_inference_steps))
+                raise ValueError(f"{', '.join(sampling)}: only a diffusion policy denoises")
+            config = replace(config, policy=replace(config.policy, **sampling))
         space = ProblemSpace.from_dict(state["space"])
         policy = make_policy(config.policy, state["dims"]["d_in"], state["dims"]["d_out"])
         weights = state["ema"]["model"] if use_ema and state["ema"] is not None else state["model"]

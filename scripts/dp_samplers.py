@@ -1,0 +1,67 @@
+#!/usr/bin/env python
+"""DDPM against DDIM on one trained Diffusion Policy: ID/OOD success and final reward, and the
+evaluation's wall time, for each sampler and step count, on the same fixed starts and seeds.
+
+The checkpoint's own DDPM noise schedule is kept; only the inference sampler and its number of
+steps change (a model trained with 100 DDPM steps can be sampled with DDIM at fewer steps).
+
+    python scripts/dp_samplers.py runs/dp-default/train/T2/seed0/last.pt --out docs/runs/dp-samplers.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("checkpoint", type=Path)
+    ap.add_argument("--variants", default="ddpm:100,ddim:16,ddim:8", help="sampler:steps, comma-separated")
+    ap.add_argument("--n-id", type=int, default=100, help="ID starts (the first ones of the main job's set)")
+    ap.add_argument("--n-ood", type=int, default=100, help="OOD starts (the first ones of the main job's set)")
+    ap.add_argument("--eval-seed", type=int, default=1000)
+    ap.add_argument("--out", type=Path, default=None, help="write the table as JSON here")
+    args = ap.parse_args()
+
+    import torch
+
+    from pst.eval.rollout import rollout
+    from pst.eval.sets import make_eval_sets
+    from pst.tasks import get_task
+    from pst.train import Agent
+
+    task = get_task("rust-pusht")
+    full = make_eval_sets(task, task.n_eval_id, task.n_eval_ood, args.eval_seed)
+    sets = replace(full, id=full.id[: args.n_id], ood=full.ood[: args.n_ood])
+    splits = sets.splits
+    rows = []
+    for spec in args.variants.split(","):
+        sampler, steps = spec.split(":")
+        agent = Agent.from_checkpoint(
+            args.checkpoint, device="cpu", seed=args.eval_seed, num_inference_steps=int(steps), sampler=sampler
+        )
+        env = task.make_batch_env(sets.inits)
+        t0 = time.perf_counter()
+        res = rollout(agent, env, task.horizon, progress=True)
+        wall = time.perf_counter() - t0
+        env.close()
+        row = {"sampler": sampler, "steps": int(steps), "eval_s": wall, "threads": torch.get_num_threads()}
+        for split in ("id", "ood"):
+            m = splits == split
+            row[split] = {"n": int(m.sum()), "success": float(res.success[m].mean()), "final_reward": float(res.final_reward[m].mean())}
+        rows.append(row)
+        print(f"{sampler.upper()} {steps:>3} steps: ID success {row['id']['success']:.2f} reward {row['id']['final_reward']:7.1f} | "
+              f"OOD success {row['ood']['success']:.2f} reward {row['ood']['final_reward']:7.1f} | {wall:6.1f} s", flush=True)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"checkpoint": str(args.checkpoint), "n_id": args.n_id, "n_ood": args.n_ood,
+                                        "eval_seed": args.eval_seed, "rows": rows}, indent=1) + "\n")
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
