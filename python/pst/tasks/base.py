@@ -87,3 +87,10 @@ class Task(abc.ABC):
     @abc.abstractmethod
     def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
         """An env that runs one episode per row of `inits`."""
+
+    def expert_episodes(self, inits: np.ndarray, seed: int) -> "list[Episode]":
+        """The scripted expert's episodes from the starts `inits (n, D_init)`, one per row (what
+        `collect_demos` records from ID starts; `pst coverage --states expert` runs it from the
+        evaluation starts). A task whose expert cannot start from given states raises
+        NotImplementedError."""
+        raise NotImplementedError(f"{self.name}: no scripted expert that starts from given initial states")

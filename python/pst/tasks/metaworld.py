@@ -149,14 +149,21 @@ class _MetaWorldTask(Task):
         return ProcessBatchEnv(self._env_cls(), [{"object_pose": tuple(map(float, p))} for p in inits])
 
     def collect_demos(self, n: int, seed: int) -> list[Episode]:
-        """`n` expert episodes from `sample_initial_states("id", n, seed)`, stepped together
-        across processes. Each ends `DEMO_TAIL` steps after its first success or at the horizon;
-        all are kept, with `success` recorded."""
+        """`n` expert episodes (`expert_episodes`) from `sample_initial_states("id", n, seed)`."""
+        return self.expert_episodes(self.sample_initial_states("id", n, seed), seed)
+
+    def expert_episodes(self, inits: np.ndarray, seed: int) -> list[Episode]:
+        """One expert episode per start of `inits (n, D_init)`, stepped together across
+        processes. Each ends `DEMO_TAIL` steps after its first success or at the horizon; all
+        are kept, with `success` recorded. The expert is deterministic; `seed` is recorded."""
         from tqdm import tqdm
 
         from pst.transforms.observation import Observation
 
-        inits = self.sample_initial_states("id", n, seed)
+        inits = self._check_inits(inits)
+        n = len(inits)
+        if n < 1:
+            raise ValueError("inits: expected at least one start, got none")
         expert = self._expert()
         env = self.make_batch_env(inits)
         try:

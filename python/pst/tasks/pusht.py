@@ -149,8 +149,14 @@ class RustPushTTask(Task):
             ax.add_patch(Circle(tuple(TARGET), radius, fill=False, edgecolor="red", linewidth=1.5))
 
     def collect_demos(self, n: int, seed: int) -> list[Episode]:
-        """`n` expert episodes from `sample_initial_states("id", n, seed)`, stepped together in
-        one `RustPushTVec`, the expert seeded with `seed` (its per-env parameters vary).
+        """`n` expert episodes (`expert_episodes`) from `sample_initial_states("id", n, seed)`."""
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n: expected an int >= 1, got {n!r}")
+        return self.expert_episodes(self.sample_initial_states("id", n, seed), seed)
+
+    def expert_episodes(self, inits: np.ndarray, seed: int) -> list[Episode]:
+        """One expert episode per T pose of `inits (n, 3)`, stepped together in one
+        `RustPushTVec`, the expert seeded with `seed` (its per-env parameters vary).
 
         An episode ends `DEMO_TAIL` steps after its first success, or at the horizon; all are
         kept, `success` being whether the last step is within the success distance. Actions are
@@ -158,9 +164,10 @@ class RustPushTTask(Task):
         """
         from tqdm import tqdm
 
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"n: expected an int >= 1, got {n!r}")
-        inits = self.sample_initial_states("id", n, seed)
+        inits = _check_inits(inits)
+        n = len(inits)
+        if n < 1:
+            raise ValueError("inits: expected at least one start, got none")
         env = _pusht.RustPushTVec(n, horizon=NO_TRUNCATION)
         expert = _pusht.PushTExpert(n, seed)
         obs, _ = env.reset(options={"block_pose": inits})
