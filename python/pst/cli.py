@@ -1,4 +1,5 @@
-"""The `pst` command: `pst collect`, `pst teleop`, `pst info` (also `python -m pst`).
+"""The `pst` command: `pst collect`, `pst teleop`, `pst info`, `pst lambda`, `pst coverage`
+(also `python -m pst`).
 
 Each subcommand is one `_add_<name>(subparsers)` function that declares its options and sets
 `run` to the function that executes it; adding a subcommand means adding one such function
@@ -145,13 +146,18 @@ def _radii(text: str) -> tuple[float, ...]:
     return values
 
 
-def _run_info(args: argparse.Namespace) -> int:
+def _read_dataset_arg(path: Path):
+    """The dataset of the `dataset` argument, read with every CRC checked."""
     from pst.data.dataset import read_dataset
 
-    if not args.dataset.is_file():
-        what = "is a directory" if args.dataset.is_dir() else "does not exist"
-        raise UsageError(f"dataset: {args.dataset} {what}; give the path of a .mcap dataset")
-    data = read_dataset(args.dataset)
+    if not path.is_file():
+        what = "is a directory" if path.is_dir() else "does not exist"
+        raise UsageError(f"dataset: {path} {what}; give the path of a .mcap dataset")
+    return read_dataset(path)
+
+
+def _run_info(args: argparse.Namespace) -> int:
+    data = _read_dataset_arg(args.dataset)
     m, layout = data.metadata, data.metadata.layout
     print(f"{args.dataset}: pst dataset v{m.format_version}, written by pst {m.pst_version}")
     print(f"  task      {m.task}   source {m.source}   seed {m.seed}")
@@ -200,7 +206,216 @@ def _print_locality(episodes, layout, lams: tuple[float, ...]) -> None:
         print(f"  {name:>{width}} {p50:>8.4g} {p90:>8.4g} {p99:>8.4g} {top:>8.4g}{cells}")
 
 
-SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (_add_collect, _add_teleop, _add_info)
+def _quantile(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}") from None
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1], got {text!r}")
+    return value
+
+
+def _demonstrations(args: argparse.Namespace):
+    """The dataset's episodes and layout, refusing what no λ or coverage can be measured on."""
+    data = _read_dataset_arg(args.dataset)
+    layout = data.metadata.layout
+    if not data.episodes:
+        raise UsageError(f"dataset: {args.dataset} holds no episodes; give a dataset of demonstrations")
+    if not layout.entities and not layout.targets:
+        raise UsageError(f"dataset: {args.dataset} names no entities and no targets ({data.metadata.task}): "
+                         "T2 has nothing to project")  # fmt: skip
+    return data
+
+
+def _add_lambda(subparsers: argparse._SubParsersAction) -> None:
+    from pst.transforms.locality import DEFAULT_QUANTILE
+
+    p = subparsers.add_parser(
+        "lambda",
+        help="choose T2's λ from a dataset of demonstrations alone",
+        description="Print T2's λ for a dataset: the q quantile of each entity's and each target's distance "
+        "from the EE over all demonstrated steps, the largest over the names, rounded up to 3 significant "
+        "digits (docs/PROBLEM_SPACES.md, 'Choosing λ'); and the share of demonstrated steps T2 clips at each λ. "
+        "Reads nothing but the dataset.",
+    )
+    p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
+    p.add_argument("--quantile", type=_quantile, default=DEFAULT_QUANTILE,
+                   help="the quantile q of each name's distances (default: %(default)s)")  # fmt: skip
+    p.add_argument("--json", action="store_true", help="print one JSON object (key `lam`: the chosen λ) and nothing else")
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE",
+                   help="write the clipped share against λ as a PNG figure")  # fmt: skip
+    p.set_defaults(run=_run_lambda)
+
+
+def _run_lambda(args: argparse.Namespace) -> int:
+    import json
+
+    from pst.transforms.locality import choose_lam, episode_distances, lam_grid, plot_clipped_curve
+
+    if args.plot is not None:
+        _writable("--plot", args.plot)
+    data = _demonstrations(args)
+    m, layout = data.metadata, data.metadata.layout
+    dist = episode_distances(data.episodes, layout.entities, layout.targets)
+    choice = choose_lam(dist, args.quantile)
+    task_lam = _task_lam(m.task)
+    reference = task_lam[0] if task_lam else None
+    top = dist.distances.max(axis=0)
+    grid = lam_grid(dist, 50)
+    curve = np.stack([dist.beyond(lam) for lam in grid])
+    if args.plot is not None:
+        plot_clipped_curve(dist, choice, args.plot, f"{m.task}: {len(data.episodes)} demonstrations", reference)
+    if args.json:
+        payload = {
+            "dataset": str(args.dataset),
+            "task": m.task,
+            **choice.to_dict(),
+            "n_episodes": len(data.episodes),
+            "max": {n: float(v) for n, v in zip(dist.names, top)},
+            "task_lam": reference,
+            "clipped_at_task_lam": None if reference is None
+            else {n: float(v) for n, v in zip(dist.names, dist.beyond(reference))},
+            "curve": {"lam": grid.tolist(), "clipped": {n: curve[:, i].tolist() for i, n in enumerate(dist.names)}},
+            "plot": None if args.plot is None else str(args.plot),
+        }
+        print(json.dumps(payload))
+        return 0
+    print(f"{args.dataset}: {m.task}, {len(data.episodes)} episodes, {choice.n_steps} steps")
+    print(f"λ = {choice.lam:g}: {choice.describe()}")
+    width = max(len(n) for n in dist.names)
+    cols = [f"clipped at λ={choice.lam:g}"] + ([f"at the task's λ={reference:g}"] if reference else [])
+    q = f"q{choice.quantile:g}"
+    print(f"  {'':>{width}} {q:>8} {'max':>8}" + "".join(f"  {c}" for c in cols))
+    shares = [choice.clipped] + ([dist.beyond(reference)] if reference else [])
+    for i, name in enumerate(dist.names):
+        cells = "".join(f"  {100 * s[i]:>{len(c) - 1}.1f}%" for s, c in zip(shares, cols))
+        print(f"  {name:>{width}} {choice.quantiles[i]:>8.4g} {top[i]:>8.4g}{cells}")
+    print("share of demonstrated steps clipped, by λ:")
+    print(f"  {'λ':>8}" + "".join(f"  {n:>{max(len(n), 6)}}" for n in dist.names))
+    for lam in lam_grid(dist, 10):
+        print(f"  {lam:>8.4g}" + "".join(f"  {100 * s:>{max(len(n), 6) - 1}.1f}%" for n, s in zip(dist.names, dist.beyond(lam))))
+    if args.plot is not None:
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _spaces(text: str) -> tuple[str, ...]:
+    from typing import get_args
+
+    from pst.transforms.problem_space import Kind
+
+    names = tuple(x.strip() for x in text.split(",") if x.strip())
+    known = get_args(Kind)
+    if not names or any(n not in known for n in names) or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"expected distinct names from {', '.join(known)}, got {text!r}")
+    return names
+
+
+def _radii_or_auto(text: str) -> tuple[float | str, ...]:
+    parts = [x.strip() for x in text.split(",") if x.strip()]
+    numbers = ",".join(x for x in parts if x != "auto")
+    if parts.count("auto") > 1:
+        raise argparse.ArgumentTypeError(f"expected 'auto' at most once, got {text!r}")
+    values = _radii(numbers) if numbers else ()
+    return tuple("auto" if x == "auto" else values[sum(y != "auto" for y in parts[:i])] for i, x in enumerate(parts))
+
+
+def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
+    from pst.eval.coverage import RADIUS_QUANTILE, STATES
+
+    p = subparsers.add_parser(
+        "coverage",
+        help="how many evaluation states the demonstrations cover, per problem space (before training)",
+        description="Transform the demonstrated states and the evaluation starts' states into each problem "
+        "space, standardise them with the demonstrations' statistics, and report the share of evaluation "
+        "states farther from every demonstrated state than a radius calibrated on held-out demonstrations "
+        f"(the {RADIUS_QUANTILE:g} quantile of their nearest-neighbour distances), per OOD bin and split "
+        "(pst.eval.coverage).",
+    )
+    p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
+    p.add_argument("--spaces", type=_spaces, default=("P", "T1", "T2"), metavar="P,T1,T2",
+                   help="problem spaces to compare (default: P,T1,T2)")  # fmt: skip
+    p.add_argument("--lam", type=_radii_or_auto, default=None, metavar="λ[,λ...]",
+                   help="T2's λ values; 'auto' is `pst lambda`'s (default: the dataset task's λ)")  # fmt: skip
+    p.add_argument("--states", choices=STATES, default="expert",
+                   help="the states of each start: those the task's scripted expert visits from it, or only "
+                        "its initial state (default: %(default)s)")  # fmt: skip
+    p.add_argument("--eval-sets", type=Path, default=None, metavar="FILE",
+                   help="the evaluation starts (a run's eval_sets.npz); default: the task's ID and OOD "
+                        "sets sampled from --eval-seed, as train.py samples them")  # fmt: skip
+    p.add_argument("--eval-seed", type=_seed, default=1000, help="seed of the sampled evaluation starts (default: %(default)s)")
+    p.add_argument("--bins", type=int, default=5, help="equal-width OOD bins, as in binned.png (default: %(default)s)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (key `uncovered`: each space's uncovered OOD share) and nothing else")  # fmt: skip
+    p.add_argument("--plot", type=Path, default=None, metavar="FILE",
+                   help="write the uncovered share per OOD bin as a PNG figure (binned.png's axes)")  # fmt: skip
+    p.set_defaults(run=_run_coverage)
+
+
+def _run_coverage(args: argparse.Namespace) -> int:
+    import json
+
+    from pst.eval.coverage import coverage, plot_coverage
+    from pst.eval.sets import EvalSets, make_eval_sets
+    from pst.tasks import get_task
+    from pst.transforms.locality import choose_lam, episode_distances
+
+    if args.bins < 1:
+        raise UsageError(f"--bins: expected at least 1, got {args.bins}")
+    if args.plot is not None:
+        _writable("--plot", args.plot)
+    data = _demonstrations(args)
+    m, layout = data.metadata, data.metadata.layout
+    if m.task not in TASK_NAMES:
+        raise UsageError(f"dataset: {args.dataset} holds episodes of {m.task!r}, not of a task pst knows "
+                         f"({', '.join(TASK_NAMES)}); coverage needs the task's evaluation starts")  # fmt: skip
+    task = get_task(m.task)
+    if (layout.pose, layout.entities, layout.targets) != (task.layout.pose, task.layout.entities, task.layout.targets):
+        raise UsageError(f"dataset: {args.dataset} has another layout than the task {task.name} has now")
+    if args.eval_sets is not None:
+        sets = EvalSets.load(args.eval_sets)
+        if sets.task != task.name:
+            raise UsageError(f"--eval-sets: {args.eval_sets} holds starts of {sets.task}, not of {task.name}")
+    else:
+        sets = make_eval_sets(task, task.n_eval_id, task.n_eval_ood, args.eval_seed)
+    lams = args.lam if args.lam is not None else (float(task.default_lam),)
+    auto = None
+    if "auto" in lams:
+        auto = choose_lam(episode_distances(data.episodes, layout.entities, layout.targets)).lam
+        lams = tuple(auto if x == "auto" else x for x in lams)
+    lams = tuple(sorted(set(lams)))
+    variants = [(s, lam) for s in args.spaces for lam in (lams if s == "T2" else (None,))]
+    report = coverage(task, data.episodes, variants, sets, states=args.states, n_ood_bins=args.bins)
+    if args.plot is not None:
+        plot_coverage(report, args.plot, f"{task.name}: {len(data.episodes)} demonstrations")
+    result = report.to_dict()
+    if args.json:
+        print(json.dumps({"dataset": str(args.dataset), "task": task.name, "auto_lam": auto,
+                          "eval_sets": {"seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
+                          **result, "plot": None if args.plot is None else str(args.plot)}))  # fmt: skip
+        return 0
+    print(f"{args.dataset}: {task.name}, {len(data.episodes)} demonstrations; {len(sets.id)} ID + {len(sets.ood)} OOD "
+          f"starts (seed {sets.seed}), {report.n_states} {report.states} states"
+          + (f"; auto λ = {auto:g}" if auto is not None else ""))  # fmt: skip
+    centres = result["bins"]["centres"][1:]
+    width = max(len(c.label) for c in report.spaces) + 2
+    print(f"  {'space':<{width}}{'radius':>7}  {'ID':>6}  {'OOD':>6}   OOD bins at " + ", ".join(f"{c:.2f}" for c in centres)
+          + "   inconsistency")  # fmt: skip
+    for c in report.spaces:
+        bins = "  ".join(f"{100 * v:>4.0f}%" if v is not None else "    -" for v in result["bins"]["uncovered"][c.label][1:])
+        print(f"  {c.label:<{width}}{c.radius:>7.3f}  {100 * report.share(c, 'id'):>5.1f}%  "
+              f"{100 * report.share(c, 'ood'):>5.1f}%   {bins}   {c.inconsistency:.3f}")  # fmt: skip
+    print("  (uncovered: share of a start's states farther from every demonstrated state than the space's radius, "
+          "mean over the starts)")  # fmt: skip
+    if args.plot is not None:
+        print(f"wrote {args.plot}")
+    return 0
+
+
+SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
+    _add_collect, _add_teleop, _add_info, _add_lambda, _add_coverage,
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -283,5 +498,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     (0, 2 for a usage error, 1 for a failure; see `report_errors`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    paths = {name: getattr(args, name.lstrip("-").replace("-", "_"), None) for name in ("--out", "dataset")}
+    paths = {name: getattr(args, name.lstrip("-").replace("-", "_"), None)
+             for name in ("--out", "dataset", "--plot", "--eval-sets")}  # fmt: skip
     return report_errors("pst", lambda: args.run(args), paths=paths, debug=debug_requested(args.debug))
