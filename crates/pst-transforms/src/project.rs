@@ -21,26 +21,53 @@ const TINY: f64 = 1e-250;
 /// ```
 #[inline(always)]
 pub fn project_point(point: &[f64], lam: f64, out: &mut [f64]) -> Result<(), Fault> {
-    let scale = scale(point, lam)?;
-    for (o, &p) in out.iter_mut().zip(point) {
-        *o = p * scale;
+    match scale(point, lam)? {
+        Scale::By(scale) => {
+            for (o, &p) in out.iter_mut().zip(point) {
+                *o = p * scale;
+            }
+        }
+        Scale::Onto { largest, relative } => {
+            for (o, &p) in out.iter_mut().zip(point) {
+                *o = p / largest / relative * lam;
+            }
+        }
     }
     Ok(())
 }
 
-/// The factor that brings `point` into the `lam`-ball: 1 inside, `lam / |point|` outside.
+/// How a point is brought into the ball.
+enum Scale {
+    /// Multiplied by this factor: 1 inside, `lam / |point|` outside.
+    By(f64),
+    /// Outside, with a factor `lam / |point|` below the normal floats (a tiny `lam`, a huge
+    /// point: it would round to 0 and put the point at the origin): the unit direction
+    /// `point / largest / relative` times `lam`, where `|point| = largest * relative`.
+    Onto { largest: f64, relative: f64 },
+}
+
+/// The way that brings `point` into the `lam`-ball.
 #[inline(always)]
-fn scale(point: &[f64], lam: f64) -> Result<f64, Fault> {
+fn scale(point: &[f64], lam: f64) -> Result<Scale, Fault> {
     let norm2: f64 = point.iter().map(|p| p * p).sum();
     if (TINY..=f64::MAX).contains(&norm2) {
         // Branch-free: whether a point lies inside is data-dependent and mispredicts. Inside,
         // lam / norm > 1 and the point is multiplied by exactly 1.
-        return Ok((lam / norm2.sqrt()).min(1.0));
+        let norm = norm2.sqrt();
+        let scale = (lam / norm).min(1.0);
+        return Ok(if scale >= f64::MIN_POSITIVE {
+            Scale::By(scale)
+        } else {
+            Scale::Onto {
+                largest: norm,
+                relative: 1.0,
+            }
+        });
     }
     finite(point)?;
     let largest = point.iter().fold(0.0_f64, |m, p| m.max(p.abs()));
     if largest == 0.0 {
-        return Ok(1.0);
+        return Ok(Scale::By(1.0));
     }
     let relative = point
         .iter()
@@ -48,9 +75,11 @@ fn scale(point: &[f64], lam: f64) -> Result<f64, Fault> {
         .sum::<f64>()
         .sqrt();
     Ok(if largest * relative < lam {
-        1.0
+        Scale::By(1.0)
+    } else if lam / largest / relative >= f64::MIN_POSITIVE {
+        Scale::By(lam / largest / relative)
     } else {
-        lam / largest / relative
+        Scale::Onto { largest, relative }
     })
 }
 
@@ -84,8 +113,11 @@ fn fixed<const D: usize>(
         for (p, o) in input.chunks_exact(D).zip(out.chunks_exact_mut(D)) {
             let (p, o): (&[f64; D], &mut [f64; D]) = (as_array(p), as_array_mut(o));
             let norm2: f64 = p.iter().map(|v| v * v).sum();
-            ordinary &= (TINY..=f64::MAX).contains(&norm2) | (zero_inside & (norm2 == 0.0));
             let scale = (lam / norm2.sqrt()).min(1.0);
+            // A factor below the normal floats (tiny lam, huge point) loses the point's
+            // direction to rounding: such a block is redone by project_point too.
+            ordinary &= ((TINY..=f64::MAX).contains(&norm2) & (scale >= f64::MIN_POSITIVE))
+                | (zero_inside & (norm2 == 0.0));
             for (o, v) in o.iter_mut().zip(p) {
                 *o = v * scale;
             }

@@ -97,3 +97,34 @@ fn the_overflow_message_names_the_numpy_index() {
         "poses: finite input whose result overflows float64 (coordinates too large) at poses[0, 1]"
     );
 }
+
+/// Found by the fuzz layer of issue 11 (tests/test_reliability_fuzz_bindings.py):
+/// `project_to_ball([1.257e149], 3.3e-263)` returned 0, not 3.3e-263, because the factor
+/// lam / |p| = 2.6e-412 underflowed to 0. The point lands on the sphere, in its direction.
+#[test]
+fn a_tiny_ball_and_a_huge_point_project_onto_the_sphere_not_the_origin() {
+    use pst_transforms::project::{project_point, project_to_ball};
+    for (point, lam) in [
+        (vec![1.2573022e149], 3.298640652479309e-263),
+        (vec![1e308, -1e308], 1e-300),
+        (vec![3e200, 4e200, 0.0], 5e-324),
+    ] {
+        let mut out = vec![0.0; point.len()];
+        project_point(&point, lam, &mut out).unwrap();
+        // Squares of such small values underflow: the norm is taken relative to the largest.
+        let largest = out.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let norm = largest * out.iter().map(|v| (v / largest).powi(2)).sum::<f64>().sqrt();
+        assert!(out.iter().any(|&v| v != 0.0), "{point:?} {lam}: {out:?}");
+        assert!(
+            (norm - lam).abs() <= lam * 1e-6 + 5e-324,
+            "{point:?} {lam}: {out:?}"
+        );
+        for (o, p) in out.iter().zip(&point) {
+            assert!(o.signum() == p.signum() || *o == 0.0, "{point:?}: {out:?}");
+        }
+        let mut batched = vec![0.0; point.len() * 2];
+        let rows = [point.clone(), point.clone()].concat();
+        project_to_ball(&rows, point.len(), lam, &mut batched).unwrap();
+        assert_eq!(&batched[..point.len()], &out[..]);
+    }
+}
