@@ -152,9 +152,9 @@ def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, devi
     print(f"  bare torch loop   {1 / bare_wall:8.2f} steps/s   wall {1e3 * bare_wall:8.1f} ms/step   CPU {1e3 * bare_cpu:8.1f} ms/step")
     print(f"  ratio train/bare  wall {wall / bare_wall:.3f}, CPU {cpu / bare_cpu:.3f} (per step)")
     print(f"  full dataset      {n_full} windows = {steps_full} steps/epoch = {epoch_s:.1f} s/epoch; "
-          f"paper run {cfg.epochs} epochs = {run_s / 3600:.2f} h")
+          f"whole run ({cfg.epochs} epochs) = {run_s / 3600:.2f} h")
     print(f"  transforms (T2)   {transform_s * 1e3:.1f} ms once per run = {100 * transform_s / (transform_s + epoch_s):.3f}% "
-          f"of one epoch, {100 * transform_s / (transform_s + run_s):.5f}% of the paper run")
+          f"of one epoch, {100 * transform_s / (transform_s + run_s):.5f}% of the whole run")
 
 
 def bench_precision(name: str, cfg: TrainConfig, steps: int, device: str, compiled: bool) -> None:
