@@ -8,7 +8,9 @@ use pst_pusht_sim::{ActionMode, Expert, PushTBatch, SimError, MAX_ENVS};
 fn more_envs_than_max_envs_is_a_value_error() {
     for n in [0, MAX_ENVS + 1, 10_000_000, usize::MAX] {
         match PushTBatch::new(n, ActionMode::Absolute, Some(1)) {
-            Err(SimError::Value { name: "num_envs", .. }) => {}
+            Err(SimError::Value {
+                name: "num_envs", ..
+            }) => {}
             Err(other) => panic!("{n}: expected a num_envs value error, got {other:?}"),
             Ok(_) => panic!("{n}: expected a num_envs value error, got a batch"),
         }
