@@ -3,9 +3,10 @@
 problem spaces P, T1 and T2, evaluate each on the same fixed ID and OOD starts, and write a
 report (results.json, report.md, figures) into one run directory.
 
-    python train.py --env rust-pusht                 # quick profile, about 12 min on 2 CPU cores
+    python train.py --env rust-pusht                 # quick profile, 11-16 min on 2 CPU cores
     python train.py --env rust-pusht --profile paper # the paper's hyperparameters and seeds
     python train.py --spaces T2 --lam 50,100,150,300 # a λ ablation of T2
+    python train.py --lam auto                       # T2's λ from the demonstrations (pst lambda)
 
 Re-running a command with the same --out resumes it.
 """
@@ -39,6 +40,7 @@ def _seeds(text: str) -> tuple[int, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from pst.cli import lam_values
     from pst.pipeline import POLICIES, PROFILES, SPACES
     from pst.tasks import TASK_NAMES
 
@@ -50,9 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MLP BC or transformer Diffusion Policy (default: %(default)s)")  # fmt: skip
     p.add_argument("--spaces", type=_csv(str), default=SPACES, metavar="P,T1,T2",
                    help="problem spaces to train and compare (default: P,T1,T2)")  # fmt: skip
-    p.add_argument("--lam", type=_csv(float), default=None, metavar="λ[,λ...]",
+    p.add_argument("--lam", type=lam_values, default=None, metavar="λ[,λ...]",
                    help="T2's projection radius in the task's unit (default: the task's, PushT 150 px); "
-                        "several values, e.g. 50,100,150,300, make a λ ablation")  # fmt: skip
+                        "auto: chosen from the run's demonstrations before training (pst lambda); "
+                        "several values, e.g. auto,50,150,300, make a λ ablation")  # fmt: skip
     p.add_argument("--seeds", type=_seeds, default=None, metavar="N|S,S,...",
                    help="training seeds per space: a count N (seeds 0..N-1) or a list "
                         "(default: the profile's: quick MLP 3, paper MLP 8 / DP 5)")  # fmt: skip

@@ -312,13 +312,13 @@ def _spaces(text: str) -> tuple[str, ...]:
     return names
 
 
-def _radii_or_auto(text: str) -> tuple[float | str, ...]:
+def lam_values(text: str) -> tuple[float | str, ...]:
+    """A `--lam` argument (here and in train.py): comma-separated positive radii, and `auto`
+    (the demonstrations' λ, `pst lambda`) at most once among them."""
     parts = [x.strip() for x in text.split(",") if x.strip()]
-    numbers = ",".join(x for x in parts if x != "auto")
-    if parts.count("auto") > 1:
-        raise argparse.ArgumentTypeError(f"expected 'auto' at most once, got {text!r}")
-    values = _radii(numbers) if numbers else ()
-    return tuple("auto" if x == "auto" else values[sum(y != "auto" for y in parts[:i])] for i, x in enumerate(parts))
+    if not parts or parts.count("auto") > 1:
+        raise argparse.ArgumentTypeError(f"expected comma-separated positive radii and at most one 'auto', got {text!r}")
+    return tuple(x if x == "auto" else _radii(x)[0] for x in parts)
 
 
 def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
@@ -336,7 +336,7 @@ def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
     p.add_argument("--spaces", type=_spaces, default=("P", "T1", "T2"), metavar="P,T1,T2",
                    help="problem spaces to compare (default: P,T1,T2)")  # fmt: skip
-    p.add_argument("--lam", type=_radii_or_auto, default=None, metavar="λ[,λ...]",
+    p.add_argument("--lam", type=lam_values, default=None, metavar="λ[,λ...]",
                    help="T2's λ values; 'auto' is `pst lambda`'s (default: the dataset task's λ)")  # fmt: skip
     p.add_argument("--states", choices=STATES, default="expert",
                    help="the states of each start: those the task's scripted expert visits from it, or only "

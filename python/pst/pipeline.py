@@ -44,6 +44,10 @@ SPACES: tuple[SpaceKind, ...] = ("P", "T1", "T2")
 POLICIES: tuple[PolicyKind, ...] = ("mlp", "diffusion")
 PROFILES: tuple[Profile, ...] = ("default", "paper")
 
+AUTO_LAM = "auto"
+"""`--lam auto`: T2's λ chosen from the run's own demonstrations before anything is trained
+(`resolve_lam`, `pst.transforms.locality.choose_lam`), never from an evaluation set."""
+
 PAPER_SEEDS = {"mlp": 8, "diffusion": 5}
 """Training seeds per problem space in the paper's experiments (appendix, task table)."""
 
@@ -129,7 +133,8 @@ class RunConfig:
         policy: the policy class trained in every space.
         profile: where the defaults of the other fields came from.
         spaces: problem spaces to train and compare.
-        lams: T2's λ values (task units); several make a λ ablation.
+        lams: T2's λ values (task units); several make a λ ablation. `auto` (`AUTO_LAM`) stands
+            for the λ of the demonstrations until `resolve_lam` replaces it.
         seeds: training seeds, the same for every space.
         train: the training configuration shared by every space and seed.
         demos: expert demonstrations collected (seeded by `demo_seed`).
@@ -138,13 +143,14 @@ class RunConfig:
         device: torch device for training and evaluation (`auto`: CUDA when available).
         data_dir: where demonstration datasets are cached, shared across runs.
         workers: trainings run at once on a CPU (one process each); 1 on CUDA.
+        auto_lam: the λ that `auto` resolved to; None when no λ was `auto`.
     """
 
     env: str
     policy: PolicyKind
     profile: Profile
     spaces: tuple[SpaceKind, ...]
-    lams: tuple[float, ...]
+    lams: tuple[float | str, ...]
     seeds: tuple[int, ...]
     train: TrainConfig
     demos: int
@@ -156,6 +162,7 @@ class RunConfig:
     device: Device = "auto"
     data_dir: str = "data"
     workers: int = 1
+    auto_lam: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -164,6 +171,8 @@ class RunConfig:
 
     def jobs(self) -> list[tuple[SpaceKind, float | None, int]]:
         """`(space, lam, seed)` of every training, λ None outside T2."""
+        if AUTO_LAM in self.lams:
+            raise ValueError("lams: 'auto' is not resolved yet; resolve_lam replaces it with the demonstrations' λ")
         variants = [(s, lam) for s in self.spaces for lam in (self.lams if s == "T2" else (None,))]
         return [(s, lam, seed) for s, lam in variants for seed in self.seeds]
 
@@ -178,7 +187,7 @@ def make_run_config(
     profile: Profile = "default",
     *,
     spaces: tuple[str, ...] = SPACES,
-    lams: tuple[float, ...] | None = None,
+    lams: tuple[float | str, ...] | None = None,
     seeds: tuple[int, ...] | None = None,
     epochs: int | None = None,
     demos: int | None = None,
@@ -209,9 +218,10 @@ def make_run_config(
     task = task if task is not None else get_task(env)
     if task.name != env:
         raise ValueError(f"task: named {task.name!r}, but env is {env!r}")
-    lams = tuple(float(x) for x in lams) if lams else (float(task.default_lam),)
-    if any(not np.isfinite(x) or x <= 0 for x in lams) or len(set(lams)) != len(lams):
-        raise ValueError(f"lam: expected distinct positive values, got {lams}")
+    lams = tuple(x if x == AUTO_LAM else float(x) for x in lams) if lams else (float(task.default_lam),)
+    numbers = [x for x in lams if x != AUTO_LAM]
+    if any(not np.isfinite(x) or x <= 0 for x in numbers) or len(set(lams)) != len(lams):
+        raise ValueError(f"lam: expected distinct positive values or '{AUTO_LAM}', got {lams}")
     if len(lams) > 1 and "T2" not in spaces:
         raise ValueError("lam: several λ values only make sense with T2 in --spaces")
 
@@ -291,6 +301,26 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
         return episodes
     log(f"collect: {cfg.demos} expert demonstrations (seed {cfg.demo_seed}) -> {path}")
     return collect_demos(task, cfg.demos, cfg.demo_seed, path)
+
+
+def resolve_lam(cfg: RunConfig, episodes: list, task: Task) -> tuple[RunConfig, dict[str, Any] | None]:
+    """`cfg` with `auto` in its λ values replaced by `choose_lam` of the run's demonstrations
+    `episodes`, and the record of that choice for results.json (the statistic, the share of
+    demonstrated steps each name has clipped at the chosen λ and at the task's own λ); `cfg`
+    and None when no λ is `auto`."""
+    if AUTO_LAM not in cfg.lams:
+        return cfg, None
+    from pst.transforms.locality import choose_lam, episode_distances
+
+    dist = episode_distances(episodes, task.layout.entities, task.layout.targets)
+    choice = choose_lam(dist)
+    lams = tuple(dict.fromkeys(choice.lam if x == AUTO_LAM else x for x in cfg.lams))
+    record = {
+        **choice.to_dict(),
+        "task_lam": float(task.default_lam),
+        "clipped_at_task_lam": {n: float(v) for n, v in zip(dist.names, dist.beyond(float(task.default_lam)))},
+    }
+    return dataclasses.replace(cfg, lams=lams, auto_lam=choice.lam), record
 
 
 def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
@@ -429,11 +459,16 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
         raise ValueError(f"task: named {task.name!r}, but the run's env is {cfg.env!r}")
     run_dir = Path(out)
     run_dir.mkdir(parents=True, exist_ok=True)
-    _check_resumable(run_dir, cfg)
     timings: dict[str, float] = {}
 
     t0 = time.perf_counter()
     episodes = collect_or_load(cfg, task, log)
+    # λ from the demonstrations alone, never from the evaluation sets; the stored
+    # configuration holds the resolved value, so a resumed run must resolve to the same.
+    cfg, lam_choice = resolve_lam(cfg, episodes, task)
+    if lam_choice is not None:
+        log(f"lam: auto -> {lam_choice['lam']:g}: {lam_choice['rule']} (the task's λ: {lam_choice['task_lam']:g})")
+    _check_resumable(run_dir, cfg)
     sets = load_or_make_eval_sets(run_dir / "eval_sets.npz", task, cfg.eval_id, cfg.eval_ood, cfg.eval_seed)
     ood_distance = np.asarray(task.ood_distance(sets.inits), dtype=np.float64)
     timings["collect"] = time.perf_counter() - t0
@@ -475,6 +510,7 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
         "versions": versions(),
         "eval_sets": {"file": "eval_sets.npz", "seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
         "dataset": str(dataset_path(cfg)),
+        **({"lam_choice": lam_choice} if lam_choice is not None else {}),
         "summary": summary(records),
         "timings": timings,
         "timings_note": "wall seconds per phase of the invocation that wrote this file; "
@@ -503,5 +539,8 @@ def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
             cells.append(text if s["std"] is None else f"{text} ± {s['std']:.2f}")
         succ = r["ood"]["success"]["mean"]
         lines.append(f"{r['label']:<{width}}{len(r['seeds']):>6}  {cells[0]:>18}  {cells[1]:>18}  {succ:>12.2f}")
+    choice = results.get("lam_choice")
+    if choice:
+        lines.append(f"T2's λ = {choice['lam']:g} from the demonstrations (--lam auto); the task's λ: {choice['task_lam']:g}")
     lines.append(f"report: {Path(run_dir) / 'report.md'}")
     return "\n".join(lines)

@@ -231,6 +231,20 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def lambda_paragraph(choice: dict[str, Any]) -> str:
+    """What `--lam auto` chose (results.json's `lam_choice`), against the task's own λ."""
+
+    def shares(clipped: dict[str, float]) -> str:
+        return ", ".join(f"{name} in {100 * v:.1f}%" for name, v in clipped.items())
+
+    text = (f"**λ.** T2's λ = {choice['lam']:g} was chosen from the demonstrations alone (`--lam auto`): "
+            f"{choice['rule']}. It clips {shares(choice['clipped'])} of the demonstrated steps.")  # fmt: skip
+    if choice["task_lam"] == choice["lam"]:
+        return text + " It is the task's own λ."
+    return text + (f" The task's own λ (the paper's) is {choice['task_lam']:g}, which clips "
+                   f"{shares(choice['clipped_at_task_lam'])}.")  # fmt: skip
+
+
 def render_report(results: dict[str, Any], figures: dict[str, str]) -> str:
     """report.md of a run from its results.json payload and figure file names."""
     cfg = results["config"]
@@ -256,6 +270,9 @@ def render_report(results: dict[str, Any], figures: dict[str, str]) -> str:
         "(1: solved, 0: no progress, negative: the object ended farther from the goal).",
         "",
     ]
+    choice = results.get("lam_choice")
+    if choice:
+        parts += [lambda_paragraph(choice), ""]
     captions = {
         "binned": "Final reward by normalised distance of the start from the ID manifold (0: ID; then "
         "equal-width OOD shells outward); line: mean across seeds, band: ±1 std across seeds.",

@@ -60,7 +60,8 @@ def ee_distances(obs: Observation, entity_names: tuple[str, ...], target_names: 
     dist = np.concatenate(
         [np.linalg.norm(obs.entities[..., :d] - ee, axis=-1), np.linalg.norm(obs.targets - ee, axis=-1)], axis=-1
     )
-    return EEDistances(tuple(entity_names) + tuple(target_names), dist.reshape(-1, k + f))
+    # The row count spelt out: -1 is ambiguous for a dataset without entities or targets (K + F = 0).
+    return EEDistances(tuple(entity_names) + tuple(target_names), dist.reshape(math.prod(dist.shape[:-1]), k + f))
 
 
 def episode_distances(episodes: "Sequence[Episode]", entity_names: tuple[str, ...],
