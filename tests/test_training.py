@@ -215,3 +215,11 @@ def test_mlp_learns_the_synthetic_expert(tmp_path: Path):
     # Against the best constant guess, the mean action, whose error is the actions' spread.
     mean_guess = np.linalg.norm(truth - truth.mean(0), axis=-1)
     assert np.median(err) < 0.05 * np.median(mean_guess), (np.median(err), np.median(mean_guess))
+
+
+def test_training_restores_subnormal_floats_when_it_returns(tmp_path: Path):
+    # train() flushes denormals for speed; the flag is process-wide and must not outlive it.
+    tiny = np.array([1e-40], dtype=np.float32)
+    train(config_for(TINY_MLP, epochs=1), episodes(n=2), pusht_like_space(1, 1), tmp_path, seed=0, device="cpu",
+          progress=False)  # fmt: skip
+    assert (torch.from_numpy(tiny) * 1.0).item() != 0.0

@@ -100,6 +100,34 @@ def train(
     progress: bool = True,
     on_epoch_end: Callable[[int, float], None] | None = None,
 ) -> TrainResult:
+    """Train `config.policy` on `episodes` mapped into `space` (see `_train`).
+
+    With L2 weight decay, weights and Adam moments drift into float32 denormals over the epochs,
+    and each denormal operation is slow on x86 CPUs: measured here, an MLP step went from 31 ms
+    to 134 ms by epoch 90. Training therefore flushes denormals to zero, which changes nothing a
+    policy can express, and restores IEEE behaviour when it returns: the flag is global processor
+    state, and code run after training in the same process (hypothesis's float strategies among
+    it) relies on subnormals.
+    """
+    torch.set_flush_denormal(True)
+    try:
+        return _train(config, episodes, space, out_dir, seed=seed, device=device, progress=progress,
+                      on_epoch_end=on_epoch_end)  # fmt: skip
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def _train(
+    config: TrainConfig,
+    episodes: Sequence[Episode],
+    space: "ProblemSpace",
+    out_dir: str | Path,
+    *,
+    seed: int,
+    device: str,
+    progress: bool,
+    on_epoch_end: Callable[[int, float], None] | None,
+) -> TrainResult:
     """Train `config.policy` on `episodes` mapped into `space`; resume if `out_dir` holds a
     checkpoint of the same run.
 
@@ -130,10 +158,6 @@ def train(
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, json_path = out_dir / CHECKPOINT_NAME, out_dir / RUN_JSON_NAME
     seed_everything(seed)
-    # With L2 weight decay, weights and Adam moments drift into float32 denormals over the
-    # epochs, and each denormal operation is slow on x86 CPUs: measured here, an MLP step went
-    # from 31 ms to 134 ms by epoch 90. Flushing them to zero changes nothing a policy can express.
-    torch.set_flush_denormal(True)
 
     t0 = time.perf_counter()
     data = make_dataset(episodes, space)
