@@ -80,7 +80,7 @@ class QuickProfile:
 QUICK: dict[PolicyKind, QuickProfile] = {
     "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3),
     # The paper's 9 M-parameter transformer at lr 1e-4 with noise prediction learns nothing in
-    # the few thousand optimiser steps a 2-core CPU affords (docs/RESULTS.md, "A Diffusion Policy
+    # the few thousand optimiser steps a 2-core CPU affords (docs/RESULTS.md, "The Diffusion Policy
     # on a CPU"); this profile is the measured recipe that does. What differs from the paper:
     "diffusion": QuickProfile(
         epochs=80,
@@ -103,7 +103,7 @@ QUICK: dict[PolicyKind, QuickProfile] = {
             "lr": 1e-3,
             "weight_decay": 1e-3,
             "warmup_steps": 200,
-            # Dropout 0.01 cost a quarter of each CPU step (Bernoulli masks) for no measurable gain.
+            # Dropout 0.01: drawing its random masks is slow on a CPU, for a regulariser this small.
             "attn_dropout": 0.0,
             "sampler": "ddim",
             "num_inference_steps": 8,
@@ -541,6 +541,7 @@ def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
         lines.append(f"{r['label']:<{width}}{len(r['seeds']):>6}  {cells[0]:>18}  {cells[1]:>18}  {succ:>12.2f}")
     choice = results.get("lam_choice")
     if choice:
-        lines.append(f"T2's λ = {choice['lam']:g} from the demonstrations (--lam auto); the task's λ: {choice['task_lam']:g}")
+        lines.append(f"T2's λ = {choice['lam']:g} from the demonstrations (--lam auto); "
+                     f"the task's λ: {choice['task_lam']:g}")  # fmt: skip
     lines.append(f"report: {Path(run_dir) / 'report.md'}")
     return "\n".join(lines)
