@@ -110,7 +110,9 @@ def markdown(records: list[dict[str, Any]]) -> str:
     """The validation tables in Markdown."""
 
     def fmt(stat):
-        return "n/a" if stat["mean"] is None else f"{stat['mean']:.2f}" + ("" if stat["std"] is None else f" ± {stat['std']:.2f}")
+        if stat["mean"] is None:
+            return "n/a"
+        return f"{stat['mean']:.2f}" + ("" if stat["std"] is None else f" ± {stat['std']:.2f}")
 
     lines = ["| task | auto λ | paper λ | best ablation λ | T2 auto OOD | T2 best OOD | T1 OOD | within 1 std of best | "
              "≥ T1 | ρ (all) | ρ (admissible) |", "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip

@@ -130,7 +130,8 @@ def test_pst_lambda_refuses_bad_input_in_one_line(tmp_path, capsys, case):
     elif case == "missing":
         argv, match = ["lambda", str(tmp_path / "nope.mcap")], "dataset: .* does not exist"
     else:
-        argv, match = ["lambda", str(write(tmp_path, [episode(np.arange(1.0, 5.0), 0.0)])), "--quantile", "0"], "quantile"
+        path = write(tmp_path, [episode(np.arange(1.0, 5.0), 0.0)])
+        argv, match = ["lambda", str(path), "--quantile", "0"], "quantile"
     if case == "bad quantile":
         with pytest.raises(SystemExit) as exit_:
             main(argv)

@@ -242,7 +242,8 @@ def _add_lambda(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
     p.add_argument("--quantile", type=_quantile, default=DEFAULT_QUANTILE,
                    help="the quantile q of each name's distances (default: %(default)s)")  # fmt: skip
-    p.add_argument("--json", action="store_true", help="print one JSON object (key `lam`: the chosen λ) and nothing else")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object (key `lam`: the chosen λ) and nothing else")  # fmt: skip
     p.add_argument("--plot", type=Path, default=None, metavar="FILE",
                    help="write the clipped share against λ as a PNG figure")  # fmt: skip
     p.set_defaults(run=_run_lambda)
@@ -294,7 +295,8 @@ def _run_lambda(args: argparse.Namespace) -> int:
     print("share of demonstrated steps clipped, by λ:")
     print(f"  {'λ':>8}" + "".join(f"  {n:>{max(len(n), 6)}}" for n in dist.names))
     for lam in lam_grid(dist, 10):
-        print(f"  {lam:>8.4g}" + "".join(f"  {100 * s:>{max(len(n), 6) - 1}.1f}%" for n, s in zip(dist.names, dist.beyond(lam))))
+        cells = (f"  {100 * s:>{max(len(n), 6) - 1}.1f}%" for n, s in zip(dist.names, dist.beyond(lam)))
+        print(f"  {lam:>8.4g}" + "".join(cells))
     if args.plot is not None:
         print(f"wrote {args.plot}")
     return 0
@@ -317,7 +319,9 @@ def lam_values(text: str) -> tuple[float | str, ...]:
     (the demonstrations' λ, `pst lambda`) at most once among them."""
     parts = [x.strip() for x in text.split(",") if x.strip()]
     if not parts or parts.count("auto") > 1:
-        raise argparse.ArgumentTypeError(f"expected comma-separated positive radii and at most one 'auto', got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated positive radii and at most one 'auto', got {text!r}"
+        )
     return tuple(x if x == "auto" else _radii(x)[0] for x in parts)
 
 
@@ -344,7 +348,8 @@ def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--eval-sets", type=Path, default=None, metavar="FILE",
                    help="the evaluation starts (a run's eval_sets.npz); default: the task's ID and OOD "
                         "sets sampled from --eval-seed, as train.py samples them")  # fmt: skip
-    p.add_argument("--eval-seed", type=_seed, default=1000, help="seed of the sampled evaluation starts (default: %(default)s)")
+    p.add_argument("--eval-seed", type=_seed, default=1000,
+                   help="seed of the sampled evaluation starts (default: %(default)s)")  # fmt: skip
     p.add_argument("--bins", type=int, default=5, help="equal-width OOD bins, as in binned.png (default: %(default)s)")
     p.add_argument("--json", action="store_true",
                    help="print one JSON object (key `uncovered`: each space's uncovered OOD share) and nothing else")  # fmt: skip
@@ -400,10 +405,11 @@ def _run_coverage(args: argparse.Namespace) -> int:
           + (f"; auto λ = {auto:g}" if auto is not None else ""))  # fmt: skip
     centres = result["bins"]["centres"][1:]
     width = max(len(c.label) for c in report.spaces) + 2
-    print(f"  {'space':<{width}}{'radius':>7}  {'ID':>6}  {'OOD':>6}   OOD bins at " + ", ".join(f"{c:.2f}" for c in centres)
-          + "   inconsistency")  # fmt: skip
+    bin_names = ", ".join(f"{c:.2f}" for c in centres)
+    print(f"  {'space':<{width}}{'radius':>7}  {'ID':>6}  {'OOD':>6}   OOD bins at {bin_names}   inconsistency")
     for c in report.spaces:
-        bins = "  ".join(f"{100 * v:>4.0f}%" if v is not None else "    -" for v in result["bins"]["uncovered"][c.label][1:])
+        shares = result["bins"]["uncovered"][c.label][1:]
+        bins = "  ".join(f"{100 * v:>4.0f}%" if v is not None else "    -" for v in shares)
         print(f"  {c.label:<{width}}{c.radius:>7.3f}  {100 * report.share(c, 'id'):>5.1f}%  "
               f"{100 * report.share(c, 'ood'):>5.1f}%   {bins}   {c.inconsistency:.3f}")  # fmt: skip
     print("  (uncovered: share of a start's states farther from every demonstrated state than the space's radius, "

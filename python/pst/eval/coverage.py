@@ -229,7 +229,9 @@ class CoverageReport:
             "bins": {
                 "centres": bin_centres(self.edges).tolist(),
                 "starts": np.bincount(self.bins, minlength=len(self.edges)).tolist(),
-                "uncovered": {c.label: [None if np.isnan(v) else float(v) for v in self.binned(c)] for c in self.spaces},
+                "uncovered": {
+                    c.label: [None if np.isnan(v) else float(v) for v in self.binned(c)] for c in self.spaces
+                },
             },
             "states": self.states,
             "n_states": self.n_states,
