@@ -15,6 +15,7 @@ marker runs many more, randomly (`pytest -m slow tests/test_reliability_fuzz_bin
 
 from __future__ import annotations
 
+import sys
 import warnings
 
 import numpy as np
@@ -34,6 +35,20 @@ with warnings.catch_warnings():
         import hypothesis.extra._patching  # noqa: F401
     except ImportError:
         pass
+
+@pytest.fixture(autouse=True, scope="module")
+def _ieee_subnormals():
+    """IEEE subnormals for this module. `pst.train.train` calls `torch.set_flush_denormal(True)`,
+    which stays on for the rest of the process (the main thread then flushes subnormals to
+    zero, and hypothesis refuses to generate them); it is turned off here and back on after."""
+    flushed = (np.array([5e-324]) * np.array([1.0]))[0] == 0.0
+    torch = sys.modules.get("torch")
+    if flushed and torch is not None:
+        torch.set_flush_denormal(False)
+    yield
+    if flushed and torch is not None:
+        torch.set_flush_denormal(True)
+
 
 FAST = settings(max_examples=150, derandomize=True, database=None, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
