@@ -113,7 +113,12 @@ fn a_tiny_ball_and_a_huge_point_project_onto_the_sphere_not_the_origin() {
         project_point(&point, lam, &mut out).unwrap();
         // Squares of such small values underflow: the norm is taken relative to the largest.
         let largest = out.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        let norm = largest * out.iter().map(|v| (v / largest).powi(2)).sum::<f64>().sqrt();
+        let norm = largest
+            * out
+                .iter()
+                .map(|v| (v / largest).powi(2))
+                .sum::<f64>()
+                .sqrt();
         assert!(out.iter().any(|&v| v != 0.0), "{point:?} {lam}: {out:?}");
         assert!(
             (norm - lam).abs() <= lam * 1e-6 + 5e-324,
