@@ -38,9 +38,10 @@ with warnings.catch_warnings():
 
 @pytest.fixture(autouse=True, scope="module")
 def _ieee_subnormals():
-    """IEEE subnormals for this module. `pst.train.train` calls `torch.set_flush_denormal(True)`,
-    which stays on for the rest of the process (the main thread then flushes subnormals to
-    zero, and hypothesis refuses to generate them); it is turned off here and back on after."""
+    """IEEE subnormals for this module. `torch.set_flush_denormal(True)` (which `pst.train.train`
+    uses while it runs) makes the main thread flush subnormals to zero, and hypothesis then
+    refuses to generate them; were it left on by an earlier test, it is turned off here and
+    back on after."""
     flushed = (np.array([5e-324]) * np.array([1.0]))[0] == 0.0
     torch = sys.modules.get("torch")
     if flushed and torch is not None:
