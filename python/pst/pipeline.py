@@ -384,6 +384,16 @@ def _train_in_worker(train_cfg: TrainConfig, episodes: list, job: TrainJob, devi
                  on_epoch_end=report).checkpoint  # fmt: skip
 
 
+def _finished(out_dir: Path) -> bool:
+    """Whether the training in `out_dir` ran to its end (its run.json says so)."""
+    from pst.train import RUN_JSON_NAME
+
+    try:
+        return json.loads((out_dir / RUN_JSON_NAME).read_text()).get("status") == "finished"
+    except (OSError, ValueError):
+        return False
+
+
 def train_all(
     train_cfg: TrainConfig, episodes: list, jobs: list[TrainJob], *, device: str, workers: int, log=print
 ) -> dict[tuple[str, int], Path]:
@@ -416,9 +426,11 @@ def train_all(
     ctx = multiprocessing.get_context("spawn")
     progress = ctx.Queue()
     threads = max(1, (os.cpu_count() or 1) // workers)
-    seen = {(job.tag, job.seed): 0 for job in jobs}
+    # A training finished before this call reports no epochs; count it as done from the start.
+    seen = {(job.tag, job.seed): train_cfg.epochs if _finished(job.out_dir) else 0 for job in jobs}
     log(f"train: {len(jobs)} {train_cfg.policy.type} trainings, {workers} at once ({threads} torch thread(s) each)")
-    bar = tqdm(total=len(jobs) * train_cfg.epochs, desc=f"train x{workers}", unit="epoch", dynamic_ncols=True)
+    bar = tqdm(total=len(jobs) * train_cfg.epochs, initial=sum(seen.values()), desc=f"train x{workers}", unit="epoch",
+               dynamic_ncols=True)  # fmt: skip
 
     def drain() -> None:
         while True:
