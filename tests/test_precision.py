@@ -13,15 +13,7 @@ import torch
 
 from pst.device import bf16_native, resolve_precision
 from pst.train import Agent, TrainConfig, train
-from test_training import TINY_DP, episodes, pusht_like_space
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+from test_training import TINY_DP, _one_thread, episodes, pusht_like_space  # noqa: F401 (autouse fixture)
 
 
 def test_precision_resolves_per_device():

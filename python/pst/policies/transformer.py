@@ -68,9 +68,7 @@ class DecoderLayer(nn.Module):
         self.norm2 = nn.LayerNorm(d_model)
         self.cross_attn = Attention(d_model, n_heads, dropout)
         self.norm3 = nn.LayerNorm(d_model)
-        self.ff = nn.Sequential(
-            nn.Linear(d_model, 4 * d_model), nn.GELU(), nn.Dropout(dropout), nn.Linear(4 * d_model, d_model)
-        )
+        self.ff = _feed_forward(d_model, dropout)
         self.dropout = nn.Dropout(dropout)
 
     def forward(
@@ -90,9 +88,7 @@ class EncoderLayer(nn.Module):
         self.norm1 = nn.LayerNorm(d_model)
         self.self_attn = Attention(d_model, n_heads, dropout)
         self.norm2 = nn.LayerNorm(d_model)
-        self.ff = nn.Sequential(
-            nn.Linear(d_model, 4 * d_model), nn.GELU(), nn.Dropout(dropout), nn.Linear(4 * d_model, d_model)
-        )
+        self.ff = _feed_forward(d_model, dropout)
         self.dropout = nn.Dropout(dropout)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -182,6 +178,11 @@ class TransformerForDiffusion(nn.Module):
             for name, p in module.named_parameters(recurse=False):
                 (decay if name == "weight" and isinstance(module, nn.Linear) else no_decay).append(p)
         return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+
+def _feed_forward(d_model: int, dropout: float) -> nn.Sequential:
+    """The 4x GELU feed-forward of a layer, with dropout after the activation (torch's layers)."""
+    return nn.Sequential(nn.Linear(d_model, 4 * d_model), nn.GELU(), nn.Dropout(dropout), nn.Linear(4 * d_model, d_model))
 
 
 def _init_weights(module: nn.Module) -> None:
