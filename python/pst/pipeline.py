@@ -83,14 +83,16 @@ QUICK: dict[PolicyKind, QuickProfile] = {
     # the few thousand optimiser steps a 2-core CPU affords (docs/RESULTS.md, "The Diffusion Policy
     # on a CPU"); this profile is the measured recipe that does. What differs from the paper:
     "diffusion": QuickProfile(
-        epochs=80,
+        # 120 epochs (10,800 steps): at 80, T2's ID success was 0.77 +- 0.12 and still rising.
+        epochs=120,
         batch_size=128,
         seeds=3,
         checkpoint_every=10,
         # This small transformer's matrix products are too small to keep two threads busy, and a
         # two-thread step stalls whenever anything else takes a core: two one-thread trainings
-        # at once do more work (docs/BENCHMARKS.md, Training).
-        workers=2,
+        # at once do more work (docs/BENCHMARKS.md, Training). Three: the 9 trainings of a run are
+        # then 3 rounds that keep both cores busy, where two at once leave the ninth alone on one.
+        workers=3,
         policy={
             "n_layers": 4,
             "d_model": 64,
