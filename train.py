@@ -48,36 +48,71 @@ def build_parser() -> argparse.ArgumentParser:
         prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument("--env", default="rust-pusht", choices=TASK_NAMES, help="the task (default: %(default)s)")
-    p.add_argument("--policy", default="mlp", choices=POLICIES,
-                   help="MLP BC or transformer Diffusion Policy (default: %(default)s)")  # fmt: skip
-    p.add_argument("--spaces", type=_csv(str), default=SPACES, metavar="P,T1,T2",
-                   help="problem spaces to train and compare (default: P,T1,T2)")  # fmt: skip
-    p.add_argument("--lam", type=lam_values, default=None, metavar="λ[,λ...]",
-                   help="T2's projection radius in the task's unit (default: the task's, PushT 150 px); "
-                        "auto: chosen from the run's demonstrations before training (pst lambda); "
-                        "several values, e.g. auto,50,150,300, make a λ ablation")  # fmt: skip
-    p.add_argument("--seeds", type=_seeds, default=None, metavar="N|S,S,...",
-                   help="training seeds per space: a count N (seeds 0..N-1) or a list "
-                        "(default: the profile's: quick MLP 3, paper MLP 8 / DP 5)")  # fmt: skip
+    p.add_argument(
+        "--policy",
+        default="mlp",
+        choices=POLICIES,
+        help="MLP BC or transformer Diffusion Policy (default: %(default)s)",
+    )
+    p.add_argument(
+        "--spaces",
+        type=_csv(str),
+        default=SPACES,
+        metavar="P,T1,T2",
+        help="problem spaces to train and compare (default: P,T1,T2)",
+    )
+    p.add_argument(
+        "--lam",
+        type=lam_values,
+        default=None,
+        metavar="λ[,λ...]",
+        help="T2's projection radius in the task's unit (default: the task's, PushT 150 px); "
+        "auto: chosen from the run's demonstrations before training (pst lambda); "
+        "several values, e.g. auto,50,150,300, make a λ ablation",
+    )
+    p.add_argument(
+        "--seeds",
+        type=_seeds,
+        default=None,
+        metavar="N|S,S,...",
+        help="training seeds per space: a count N (seeds 0..N-1) or a list "
+        "(default: the profile's: quick MLP 3, paper MLP 8 / DP 5)",
+    )
     p.add_argument("--epochs", type=int, default=None, help="training epochs (default: the profile's)")
-    p.add_argument("--device", default="auto", choices=("auto", "cpu", "cuda"),
-                   help="torch device; auto uses CUDA when available (default: %(default)s)")  # fmt: skip
-    p.add_argument("--out", type=Path, default=None,
-                   help="run directory (default: runs/<env>-<policy>-<time>); "
-                        "the same --out resumes a run")  # fmt: skip
-    p.add_argument("--profile", default="default", choices=PROFILES,
-                   help="default: a quick profile for a 2-core CPU; paper: the paper's hyperparameters, "
-                        "epochs and seed counts (default: %(default)s)")  # fmt: skip
+    p.add_argument(
+        "--device",
+        default="auto",
+        choices=("auto", "cpu", "cuda"),
+        help="torch device; auto uses CUDA when available (default: %(default)s)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="run directory (default: runs/<env>-<policy>-<time>); " "the same --out resumes a run",
+    )
+    p.add_argument(
+        "--profile",
+        default="default",
+        choices=PROFILES,
+        help="default: a quick profile for a 2-core CPU; paper: the paper's hyperparameters, "
+        "epochs and seed counts (default: %(default)s)",
+    )
     small = p.add_argument_group("run sizes (for small test runs; defaults: the task's paper values)")
     small.add_argument("--demos", type=int, default=None, help="expert demonstrations to collect")
     small.add_argument("--eval-id", type=int, default=None, help="ID evaluation starts (PushT: 100)")
     small.add_argument("--eval-ood", type=int, default=None, help="OOD evaluation starts (PushT: 400)")
     small.add_argument("--data-dir", default="data", help="cache of demonstration datasets (default: %(default)s)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="trainings at once on a CPU, one process each (default: the profile's: MLP 1, "
-                        "Diffusion Policy 2); always 1 on CUDA")  # fmt: skip
-    p.add_argument("--debug", action="store_true",
-                   help="show the traceback of an error instead of one line (also: PST_DEBUG=1)")  # fmt: skip
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="trainings at once on a CPU, one process each (default: the profile's: MLP 1, "
+        "Diffusion Policy 2); always 1 on CUDA",
+    )
+    p.add_argument(
+        "--debug", action="store_true", help="show the traceback of an error instead of one line (also: PST_DEBUG=1)"
+    )
     return p
 
 
@@ -89,10 +124,20 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg = pipeline.make_run_config(
-            args.env, args.policy, args.profile, spaces=args.spaces, lams=args.lam, seeds=args.seeds,
-            epochs=args.epochs, demos=args.demos, eval_id=args.eval_id, eval_ood=args.eval_ood,
-            device=args.device, data_dir=args.data_dir, workers=args.workers,
-        )  # fmt: skip
+            args.env,
+            args.policy,
+            args.profile,
+            spaces=args.spaces,
+            lams=args.lam,
+            seeds=args.seeds,
+            epochs=args.epochs,
+            demos=args.demos,
+            eval_id=args.eval_id,
+            eval_ood=args.eval_ood,
+            device=args.device,
+            data_dir=args.data_dir,
+            workers=args.workers,
+        )
     except ValueError as e:
         parser.error(str(e))
     from pst.cli import debug_requested, report_errors

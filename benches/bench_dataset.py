@@ -13,7 +13,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from pst.data.dataset import Layout, read_dataset, write_dataset
 from pst.data.episode import Episode
 from pst.transforms.observation import Observation
@@ -44,16 +43,28 @@ def _episodes(n: int, T: int) -> list[Episode]:
 def _savez(path: Path, episodes: list[Episode]) -> None:
     arrays = {}
     for i, e in enumerate(episodes):
-        arrays |= {f"{i}_ee": e.obs.ee, f"{i}_ent": e.obs.entities, f"{i}_tgt": e.obs.targets,
-                   f"{i}_ext": e.obs.extras, f"{i}_act": e.actions, f"{i}_rew": e.rewards, f"{i}_init": e.init}
+        arrays |= {
+            f"{i}_ee": e.obs.ee,
+            f"{i}_ent": e.obs.entities,
+            f"{i}_tgt": e.obs.targets,
+            f"{i}_ext": e.obs.extras,
+            f"{i}_act": e.actions,
+            f"{i}_rew": e.rewards,
+            f"{i}_init": e.init,
+        }
     np.savez(path, **arrays)
 
 
 def _loadz(path: Path, n: int) -> list[Episode]:
     with np.load(path) as z:
         return [
-            Episode(Observation(z[f"{i}_ee"], z[f"{i}_ent"], z[f"{i}_tgt"], z[f"{i}_ext"]), z[f"{i}_act"],
-                    z[f"{i}_rew"], z[f"{i}_init"], True)
+            Episode(
+                Observation(z[f"{i}_ee"], z[f"{i}_ent"], z[f"{i}_tgt"], z[f"{i}_ext"]),
+                z[f"{i}_act"],
+                z[f"{i}_rew"],
+                z[f"{i}_init"],
+                True,
+            )
             for i in range(n)
         ]
 
@@ -78,22 +89,28 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         mcap, npz = Path(tmp) / "d.mcap", Path(tmp) / "d.npz"
         rows = {
-            "pst mcap write": _best(lambda: write_dataset(mcap, episodes, layout=LAYOUT, task="bench", params={},
-                                                          seed=0, source="bench"), args.repeats),
+            "pst mcap write": _best(
+                lambda: write_dataset(mcap, episodes, layout=LAYOUT, task="bench", params={}, seed=0, source="bench"),
+                args.repeats,
+            ),
             "pst mcap read": _best(lambda: read_dataset(mcap), args.repeats),
             "np.savez write": _best(lambda: _savez(npz, episodes), args.repeats),
             "np.load read": _best(lambda: _loadz(npz, args.episodes), args.repeats),
         }
         sizes = {"pst mcap": mcap.stat().st_size, "np.savez": npz.stat().st_size}
         back = read_dataset(mcap).episodes
-        assert all(np.array_equal(a.actions, b.actions) and np.array_equal(a.obs.entities, b.obs.entities)
-                   for a, b in zip(episodes, back))
+        assert all(
+            np.array_equal(a.actions, b.actions) and np.array_equal(a.obs.entities, b.obs.entities)
+            for a, b in zip(episodes, back)
+        )
     print(f"{args.episodes} episodes x {args.steps} steps = {steps} steps (best of {args.repeats})")
     for name, seconds in rows.items():
         print(f"  {name:<16} {seconds:7.3f} s  {steps / seconds:10.0f} steps/s")
     print(f"  file size: pst mcap {sizes['pst mcap'] / 1e6:.1f} MB, np.savez {sizes['np.savez'] / 1e6:.1f} MB")
-    print(f"  ratio mcap/npz: write {rows['pst mcap write'] / rows['np.savez write']:.1f}x, "
-          f"read {rows['pst mcap read'] / rows['np.load read']:.1f}x slower")
+    print(
+        f"  ratio mcap/npz: write {rows['pst mcap write'] / rows['np.savez write']:.1f}x, "
+        f"read {rows['pst mcap read'] / rows['np.load read']:.1f}x slower"
+    )
 
 
 if __name__ == "__main__":

@@ -53,11 +53,19 @@ def main() -> None:
     p.add_argument("--sequential", type=int, default=4, help="episodes of the one-at-a-time baseline")
     p.add_argument("--threads", type=int, default=torch.get_num_threads(), help="torch intra-op threads")
     p.add_argument("--space", default="T2", choices=("P", "T1", "T2"), help="problem space of the MLP")
-    p.add_argument("--checkpoint", type=Path, default=None,
-                   help="evaluate this trained checkpoint (e.g. runs/.../train/T2/seed0/last.pt, an MLP or a "
-                        "Diffusion Policy) instead of briefly training an MLP")  # fmt: skip
-    p.add_argument("--inference-steps", type=int, default=None,
-                   help="denoising steps of a Diffusion Policy checkpoint (default: the checkpoint's)")
+    p.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        help="evaluate this trained checkpoint (e.g. runs/.../train/T2/seed0/last.pt, an MLP or a "
+        "Diffusion Policy) instead of briefly training an MLP",
+    )
+    p.add_argument(
+        "--inference-steps",
+        type=int,
+        default=None,
+        help="denoising steps of a Diffusion Policy checkpoint (default: the checkpoint's)",
+    )
     args = p.parse_args()
     torch.set_num_threads(args.threads)
 
@@ -67,9 +75,10 @@ def main() -> None:
         agent = Agent.from_checkpoint(args.checkpoint, device="cpu", num_inference_steps=args.inference_steps)
         cfg = agent.policy.config
         kind = (
-            f"MLP {cfg.hidden_layers}x{cfg.hidden_dim}" if cfg.type == "mlp"
+            f"MLP {cfg.hidden_layers}x{cfg.hidden_dim}"
+            if cfg.type == "mlp"
             else f"DP {cfg.n_layers}x{cfg.d_model}, {cfg.sampler.upper()} {cfg.num_inference_steps} steps"
-        )  # fmt: skip
+        )
         trained = f"checkpoint {args.checkpoint}"
     else:
         space = task.problem_space(args.space, task.default_lam if args.space == "T2" else None, 1, 1)
@@ -100,8 +109,10 @@ def main() -> None:
         one.close()
     seq = (time.perf_counter() - t0) / args.sequential * n
 
-    print(f"rust-pusht, {kind} in {agent.space.kind} ({trained}), "
-          f"{n} episodes x {task.horizon} steps, torch threads {torch.get_num_threads()}")  # fmt: skip
+    print(
+        f"rust-pusht, {kind} in {agent.space.kind} ({trained}), "
+        f"{n} episodes x {task.horizon} steps, torch threads {torch.get_num_threads()}"
+    )
     print(f"  batched (all {n} at once)   {wall:8.2f} s   {n * task.horizon / wall:9.0f} env-steps/s")
     print(f"    env stepping              {res.seconds['env']:8.2f} s   {res.seconds['env'] / wall:6.1%}")
     print(f"    policy network            {network:8.2f} s   {network / wall:6.1%}")

@@ -24,8 +24,9 @@ def timed_command(argv: list[str]) -> tuple[float, float]:
     """Wall and CPU (user + system) seconds of `python -m pst ARGV` in a child process."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "pst", *argv], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)  # fmt: skip
+    subprocess.run(
+        [sys.executable, "-m", "pst", *argv], check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -33,8 +34,12 @@ def timed_command(argv: list[str]) -> tuple[float, float]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--dataset", type=Path, default=Path("data/rust-pusht-200-0.mcap"),
-                   help="a PushT dataset (default: %(default)s; `pst collect --env rust-pusht --out ...` makes one)")
+    p.add_argument(
+        "--dataset",
+        type=Path,
+        default=Path("data/rust-pusht-200-0.mcap"),
+        help="a PushT dataset (default: %(default)s; `pst collect --env rust-pusht --out ...` makes one)",
+    )
     p.add_argument("--lam", default="auto,150,300", help="T2's λ values for coverage (default: %(default)s)")
     args = p.parse_args()
 
@@ -51,8 +56,10 @@ def main() -> None:
             ("pst lambda --json", ["lambda", str(args.dataset), "--json"]),
             ("pst lambda --plot", ["lambda", str(args.dataset), "--plot", figure]),
             ("pst coverage (expert states)", ["coverage", str(args.dataset), "--lam", args.lam, "--json"]),
-            ("pst coverage --states initial", ["coverage", str(args.dataset), "--lam", args.lam, "--states", "initial",
-                                               "--json"]),  # fmt: skip
+            (
+                "pst coverage --states initial",
+                ["coverage", str(args.dataset), "--lam", args.lam, "--states", "initial", "--json"],
+            ),
             ("pst coverage --plot", ["coverage", str(args.dataset), "--lam", args.lam, "--json", "--plot", figure]),
         ]
         print("whole commands (fresh process)      wall s    CPU s")

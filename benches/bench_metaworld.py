@@ -19,7 +19,6 @@ import warnings
 
 import metaworld
 import numpy as np
-
 from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv
 from pst.envs.metaworld.pickplace import GOAL, _CubePickPlaceSim
 from pst.eval.parallel import ProcessBatchEnv
@@ -110,7 +109,7 @@ def main() -> None:
         ("assembly", "pst/MetaWorldAssembly-v0", MetaWorldAssemblyEnv(), 5, MetaWorldAssemblyEnv.horizon, False),
     ]
     speed, resets = {}, {}
-    for task, label, env, dim, episode, stock in rows:
+    for _task, label, env, dim, episode, stock in rows:
         speed[label] = _steps_per_s(env, _actions(args.steps, dim), episode, stock, args.repeats)
         resets[label] = _resets_per_s(env, 100, args.repeats)
         print(f"  {label:34s} {speed[label]:8.0f} steps/s   reset {1e3 / resets[label]:6.2f} ms")
@@ -120,11 +119,15 @@ def main() -> None:
         ("pst/MetaWorldPickPlace-v0", "stock pick-place-v3, pst's cube"),
         ("pst/MetaWorldAssembly-v0", "stock assembly-v3"),
     ):
-        print(f"  {pst_label} vs {stock_label}: {speed[pst_label] / speed[stock_label]:.2f}x steps, "
-              f"{resets[pst_label] / resets[stock_label]:.1f}x resets")
+        print(
+            f"  {pst_label} vs {stock_label}: {speed[pst_label] / speed[stock_label]:.2f}x steps, "
+            f"{resets[pst_label] / resets[stock_label]:.1f}x resets"
+        )
     serial, parallel = _batch(50, max(args.steps // 50, 20))
-    print(f"50 Assembly envs: one process {serial:.0f} steps/s, ProcessBatchEnv(2 workers) {parallel:.0f} steps/s "
-          f"({parallel / serial:.2f}x)")
+    print(
+        f"50 Assembly envs: one process {serial:.0f} steps/s, ProcessBatchEnv(2 workers) {parallel:.0f} steps/s "
+        f"({parallel / serial:.2f}x)"
+    )
 
 
 if __name__ == "__main__":

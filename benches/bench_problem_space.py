@@ -13,7 +13,6 @@ import math
 import time
 
 import numpy as np
-
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
 
@@ -46,15 +45,28 @@ def world_data(ps: ProblemSpace, B: int, rng: np.random.Generator) -> tuple[Obse
 CONFIGS = {
     # PushT with Chi et al.'s DP windows: T_X = 2, T_A = 16.
     "pusht T2 translation/absolute T_X=2 T_A=16": dict(
-        dim=2, frame="translation", action="absolute", entity_names=("block",), target_names=("goal",),
-        lam=150.0, history=2, chunk=16,
+        dim=2,
+        frame="translation",
+        action="absolute",
+        entity_names=("block",),
+        target_names=("goal",),
+        lam=150.0,
+        history=2,
+        chunk=16,
     ),
     # Assembly with the MLP: T_X = T_A = 1, yaw frame, rot6d features.
     "assembly T2 yaw/delta rot6d T_X=1 T_A=1": dict(
-        dim=3, frame="yaw", action="delta", entity_names=("tool",), target_names=("peg",),
-        extra_names=("gripper",), action_extra_names=("gripper",), lam=0.2, rotation="rot6d",
+        dim=3,
+        frame="yaw",
+        action="delta",
+        entity_names=("tool",),
+        target_names=("peg",),
+        extra_names=("gripper",),
+        action_extra_names=("gripper",),
+        lam=0.2,
+        rotation="rot6d",
     ),
-}  # fmt: skip
+}
 
 
 def main() -> None:
@@ -74,13 +86,25 @@ def main() -> None:
             t_copy = best_of(lambda: [a.copy() for a in in_bytes], args.repeats)
             t_copy_act = best_of(lambda: [a.copy() for a in in_bytes] + [actions.copy()], args.repeats)
             rows = [
-                ("transform_obs", best_of(lambda: t2.transform_obs(obs), args.repeats),
-                 best_of(lambda: p.transform_obs(obs), args.repeats), t_copy),
-                ("transform_actions", best_of(lambda: t2.transform_actions(obs, actions), args.repeats),
-                 best_of(lambda: p.transform_actions(obs, actions), args.repeats), t_copy_act),
-                ("inverse_action", best_of(lambda: t2.inverse_action(obs, target), args.repeats),
-                 best_of(lambda: p.inverse_action(obs, target), args.repeats), t_copy_act),
-            ]  # fmt: skip
+                (
+                    "transform_obs",
+                    best_of(lambda: t2.transform_obs(obs), args.repeats),
+                    best_of(lambda: p.transform_obs(obs), args.repeats),
+                    t_copy,
+                ),
+                (
+                    "transform_actions",
+                    best_of(lambda: t2.transform_actions(obs, actions), args.repeats),
+                    best_of(lambda: p.transform_actions(obs, actions), args.repeats),
+                    t_copy_act,
+                ),
+                (
+                    "inverse_action",
+                    best_of(lambda: t2.inverse_action(obs, target), args.repeats),
+                    best_of(lambda: p.inverse_action(obs, target), args.repeats),
+                    t_copy_act,
+                ),
+            ]
             print(f"{label}, B={B}")
             for name, t, t_p, t_c in rows:
                 print(

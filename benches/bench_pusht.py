@@ -17,8 +17,6 @@ import warnings
 
 import gymnasium as gym
 import numpy as np
-
-import pst.envs
 from pst.envs import PushTExpert, RustPushTVec
 
 
@@ -60,11 +58,23 @@ def main() -> None:
 
         peer = rate_single(gym.make("gym_pusht/PushT-v0", obs_type="state"), args.seconds)
     rows = [("gym-pusht 0.1.8, gymnasium.make, random actions", peer)]
-    rows.append(("pst/RustPushT-v0, gymnasium.make, random actions", rate_single(gym.make("pst/RustPushT-v0"), args.seconds)))
+    rows.append(
+        ("pst/RustPushT-v0, gymnasium.make, random actions", rate_single(gym.make("pst/RustPushT-v0"), args.seconds))
+    )
     for threads in (1, 2):
-        rows.append((f"RustPushTVec(64), {threads} thread(s), random actions", rate_vec(RustPushTVec(64, num_threads=threads), args.seconds, False)))
+        rows.append(
+            (
+                f"RustPushTVec(64), {threads} thread(s), random actions",
+                rate_vec(RustPushTVec(64, num_threads=threads), args.seconds, False),
+            )
+        )
     for threads in (1, 2):
-        rows.append((f"RustPushTVec(64), {threads} thread(s), scripted expert", rate_vec(RustPushTVec(64, num_threads=threads), args.seconds, True)))
+        rows.append(
+            (
+                f"RustPushTVec(64), {threads} thread(s), scripted expert",
+                rate_vec(RustPushTVec(64, num_threads=threads), args.seconds, True),
+            )
+        )
     width = max(len(name) for name, _ in rows)
     for name, rate in rows:
         print(f"{name:<{width}}  {rate:>12,.0f} env-steps/s  {rate / peer:>7.1f}x gym-pusht")

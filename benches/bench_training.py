@@ -28,11 +28,10 @@ from dataclasses import replace
 
 import numpy as np
 import torch
-
 from pst.data.episode import Episode
+from pst.data.windows import make_dataset
 from pst.device import autocast
 from pst.pipeline import make_run_config
-from pst.data.windows import make_dataset
 from pst.policies import make_policy
 from pst.train import TrainConfig, paper_config, resolve_device, train
 from pst.transforms.observation import Observation
@@ -46,8 +45,16 @@ def pusht_episodes(n: int, length: int, seed: int) -> list[Episode]:
     for _ in range(n):
         ee = np.zeros((length, 3))
         ee[:, :2] = rng.uniform(50, 450, 2) + np.cumsum(rng.normal(0, 5, (length, 2)), axis=0)
-        block = np.concatenate([rng.uniform(100, 400, 2) + np.cumsum(rng.normal(0, 1, (length, 2)), 0), rng.uniform(-np.pi, np.pi, (length, 1))], -1)
-        obs = Observation(ee, block[:, None], np.broadcast_to([[256.0, 256.0]], (length, 1, 2)).copy(), np.zeros((length, 0)))
+        block = np.concatenate(
+            [
+                rng.uniform(100, 400, 2) + np.cumsum(rng.normal(0, 1, (length, 2)), 0),
+                rng.uniform(-np.pi, np.pi, (length, 1)),
+            ],
+            -1,
+        )
+        obs = Observation(
+            ee, block[:, None], np.broadcast_to([[256.0, 256.0]], (length, 1, 2)).copy(), np.zeros((length, 0))
+        )
         actions = np.roll(ee[:, :2], -1, axis=0)
         eps.append(Episode(obs, actions, np.zeros(length), block[0].copy(), False))
     return eps
@@ -55,8 +62,15 @@ def pusht_episodes(n: int, length: int, seed: int) -> list[Episode]:
 
 def space_for(history: int, chunk: int) -> ProblemSpace:
     return ProblemSpace(
-        kind="T2", dim=2, frame="translation", action="absolute", entity_names=("block",), target_names=("goal",),
-        lam=150.0, history=history, chunk=chunk,
+        kind="T2",
+        dim=2,
+        frame="translation",
+        action="absolute",
+        entity_names=("block",),
+        target_names=("goal",),
+        lam=150.0,
+        history=history,
+        chunk=chunk,
     )
 
 
@@ -70,7 +84,9 @@ class BareLoop:
     on fixed pre-normalised random tensors, at a precision (`fp32`, `bf16`), optionally with the
     denoiser compiled by `torch.compile`."""
 
-    def __init__(self, cfg: TrainConfig, space: ProblemSpace, device: str, precision: str = "fp32", compiled: bool = False):
+    def __init__(
+        self, cfg: TrainConfig, space: ProblemSpace, device: str, precision: str = "fp32", compiled: bool = False
+    ):
         torch.manual_seed(0)
         self.policy = make_policy(cfg.policy, space.input_dim, space.action_dim).to(device).train()
         if compiled:
@@ -147,14 +163,24 @@ def bench(name: str, cfg: TrainConfig, episodes: list[Episode], steps: int, devi
     epoch_s = steps_full * wall
     run_s = epoch_s * cfg.epochs
     n_params = sum(p.numel() for p in bare.policy.parameters())
-    print(f"{name}: {n_params:,} parameters, batch {cfg.batch_size}, {len(train_t)} x {per_epoch} steps timed, interleaved")
-    print(f"  pst.train.train   {1 / wall:8.2f} steps/s   wall {1e3 * wall:8.1f} ms/step   CPU {1e3 * cpu:8.1f} ms/step")
-    print(f"  bare torch loop   {1 / bare_wall:8.2f} steps/s   wall {1e3 * bare_wall:8.1f} ms/step   CPU {1e3 * bare_cpu:8.1f} ms/step")
+    print(
+        f"{name}: {n_params:,} parameters, batch {cfg.batch_size}, {len(train_t)} x {per_epoch} steps timed, interleaved"
+    )
+    print(
+        f"  pst.train.train   {1 / wall:8.2f} steps/s   wall {1e3 * wall:8.1f} ms/step   CPU {1e3 * cpu:8.1f} ms/step"
+    )
+    print(
+        f"  bare torch loop   {1 / bare_wall:8.2f} steps/s   wall {1e3 * bare_wall:8.1f} ms/step   CPU {1e3 * bare_cpu:8.1f} ms/step"
+    )
     print(f"  ratio train/bare  wall {wall / bare_wall:.3f}, CPU {cpu / bare_cpu:.3f} (per step)")
-    print(f"  full dataset      {n_full} windows = {steps_full} steps/epoch = {epoch_s:.1f} s/epoch; "
-          f"whole run ({cfg.epochs} epochs) = {run_s / 3600:.2f} h")
-    print(f"  transforms (T2)   {transform_s * 1e3:.1f} ms once per run = {100 * transform_s / (transform_s + epoch_s):.3f}% "
-          f"of one epoch, {100 * transform_s / (transform_s + run_s):.5f}% of the whole run")
+    print(
+        f"  full dataset      {n_full} windows = {steps_full} steps/epoch = {epoch_s:.1f} s/epoch; "
+        f"whole run ({cfg.epochs} epochs) = {run_s / 3600:.2f} h"
+    )
+    print(
+        f"  transforms (T2)   {transform_s * 1e3:.1f} ms once per run = {100 * transform_s / (transform_s + epoch_s):.3f}% "
+        f"of one epoch, {100 * transform_s / (transform_s + run_s):.5f}% of the whole run"
+    )
 
 
 def bench_precision(name: str, cfg: TrainConfig, steps: int, device: str, compiled: bool) -> None:
@@ -191,15 +217,31 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     device = str(resolve_device(args.device))
     episodes = pusht_episodes(args.episodes, args.length, seed=0)
-    print(f"device {device}, {torch.get_num_threads()} threads, torch {torch.__version__}; "
-          f"{args.episodes} episodes x {args.length} steps, PushT-shaped, T2 (lambda = 150 px); "
-          f"load average {os.getloadavg()[0]:.1f}")
+    print(
+        f"device {device}, {torch.get_num_threads()} threads, torch {torch.__version__}; "
+        f"{args.episodes} episodes x {args.length} steps, PushT-shaped, T2 (lambda = 150 px); "
+        f"load average {os.getloadavg()[0]:.1f}"
+    )
     bench("MLP (5 x 512)", paper_config("mlp", "rust-pusht"), episodes, args.mlp_steps, device)
-    bench("Diffusion Policy (8 layers, width 256)", paper_config("diffusion", "rust-pusht"), episodes, args.dp_steps, device)
+    bench(
+        "Diffusion Policy (8 layers, width 256)",
+        paper_config("diffusion", "rust-pusht"),
+        episodes,
+        args.dp_steps,
+        device,
+    )
     default_dp = make_run_config("rust-pusht", "diffusion").train
     bench("Diffusion Policy, default profile", default_dp, episodes, 45, device)
-    bench_precision("DP precision, the paper's size (8 x 256)", paper_config("diffusion", "rust-pusht"), args.precision_steps, device, args.compile)
-    bench_precision("DP precision, default profile (4 x 64)", default_dp, 5 * args.precision_steps, device, args.compile)
+    bench_precision(
+        "DP precision, the paper's size (8 x 256)",
+        paper_config("diffusion", "rust-pusht"),
+        args.precision_steps,
+        device,
+        args.compile,
+    )
+    bench_precision(
+        "DP precision, default profile (4 x 64)", default_dp, 5 * args.precision_steps, device, args.compile
+    )
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

@@ -18,11 +18,10 @@ import platform
 import statistics
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
-
 import pst.transforms as T
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -83,16 +82,20 @@ def main() -> None:
     args = parser.parse_args()
     lam = 1.0
 
-    print(f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs "
-          f"(RAYON_NUM_THREADS={os.environ.get('RAYON_NUM_THREADS', 'unset')}), "
-          f"load average {os.getloadavg()[0]:.1f} (other jobs share the CPUs: compare ratios)")
+    print(
+        f"python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs "
+        f"(RAYON_NUM_THREADS={os.environ.get('RAYON_NUM_THREADS', 'unset')}), "
+        f"load average {os.getloadavg()[0]:.1f} (other jobs share the CPUs: compare ratios)"
+    )
     print(f"large batch: N = {args.n:,} frames, K = {args.k} entities, median of {args.repeats}")
     print(f"{'function':<22}{'rust ms':>10}{'numpy ms':>10}{'copy ms':>10}{'numpy/rust':>12}{'rust/copy':>11}")
     for name, rust, numpy_, entities in cases(args.n, args.k, lam):
         check(name, rust(), numpy_())
         t_copy, t_rust, t_numpy = median_seconds([lambda: np.copy(entities), rust, numpy_], args.repeats)
-        print(f"{name:<22}{t_rust * 1e3:>10.1f}{t_numpy * 1e3:>10.1f}{t_copy * 1e3:>10.1f}"
-              f"{t_numpy / t_rust:>12.1f}{t_rust / t_copy:>11.2f}")
+        print(
+            f"{name:<22}{t_rust * 1e3:>10.1f}{t_numpy * 1e3:>10.1f}{t_copy * 1e3:>10.1f}"
+            f"{t_numpy / t_rust:>12.1f}{t_rust / t_copy:>11.2f}"
+        )
 
     calls = 2000
     print(f"small batch: N = {args.small_n}, K = {args.k}, median of {args.repeats} x {calls} calls")

@@ -25,7 +25,6 @@ import numpy as np
 
 def train_and_log(args: argparse.Namespace) -> None:
     import torch
-
     from pst.eval.sets import make_eval_sets
     from pst.pipeline import evaluate_checkpoint
     from pst.tasks import get_task
@@ -36,7 +35,11 @@ def train_and_log(args: argparse.Namespace) -> None:
     demos_path = Path(args.data_dir) / f"rust-pusht-{args.demos}-0.mcap"
     from pst.data.demos import collect_demos, load_demos
 
-    episodes = load_demos(task, args.demos, 0, demos_path) if demos_path.exists() else collect_demos(task, args.demos, 0, demos_path)
+    episodes = (
+        load_demos(task, args.demos, 0, demos_path)
+        if demos_path.exists()
+        else collect_demos(task, args.demos, 0, demos_path)
+    )
     sets = make_eval_sets(task, args.eval_id, 1, seed=1000)
     id_sets = replace(sets, ood=sets.ood[:0])
     base = paper_config("diffusion", "rust-pusht").policy
@@ -59,7 +62,11 @@ def train_and_log(args: argparse.Namespace) -> None:
         n_cond_layers=args.cond_layers,
     )
     cfg = TrainConfig(
-        policy=policy, epochs=args.epochs, batch_size=args.batch, checkpoint_every=args.eval_every, precision=args.precision
+        policy=policy,
+        epochs=args.epochs,
+        batch_size=args.batch,
+        checkpoint_every=args.eval_every,
+        precision=args.precision,
     )
     space = task.problem_space(args.space, None, policy.history, policy.chunk)
     out = Path(args.runs) / args.tag
@@ -72,14 +79,31 @@ def train_and_log(args: argparse.Namespace) -> None:
         t0 = time.perf_counter()
         res = evaluate_checkpoint(out / "last.pt", task, id_sets, "cpu", seed=1000)
         rec = {
-            "tag": args.tag, "space": args.space, "epoch": done, "steps": done * steps_per_epoch, "loss": loss,
-            "id_success": float(res.success.mean()), "id_reward": float(res.final_reward.mean()),
-            "eval_s": time.perf_counter() - t0, "wall_s": time.perf_counter() - t_start,
-            "config": {"layers": args.layers, "width": args.width, "batch": args.batch, "lr": args.lr,
-                       "prediction": args.prediction, "warmup": args.warmup, "dropout": args.dropout,
-                       "train_timesteps": args.train_timesteps, "inference_steps": args.inference_steps,
-                       "precision": args.precision, "normalization": args.normalization, "ema": not args.no_ema,
-                       "weight_decay": args.weight_decay, "cond_layers": args.cond_layers},
+            "tag": args.tag,
+            "space": args.space,
+            "epoch": done,
+            "steps": done * steps_per_epoch,
+            "loss": loss,
+            "id_success": float(res.success.mean()),
+            "id_reward": float(res.final_reward.mean()),
+            "eval_s": time.perf_counter() - t0,
+            "wall_s": time.perf_counter() - t_start,
+            "config": {
+                "layers": args.layers,
+                "width": args.width,
+                "batch": args.batch,
+                "lr": args.lr,
+                "prediction": args.prediction,
+                "warmup": args.warmup,
+                "dropout": args.dropout,
+                "train_timesteps": args.train_timesteps,
+                "inference_steps": args.inference_steps,
+                "precision": args.precision,
+                "normalization": args.normalization,
+                "ema": not args.no_ema,
+                "weight_decay": args.weight_decay,
+                "cond_layers": args.cond_layers,
+            },
         }
         with log.open("a") as f:
             f.write(json.dumps(rec) + "\n")
@@ -134,8 +158,12 @@ def main() -> None:
     ap.add_argument("--train-timesteps", type=int, default=100)
     ap.add_argument("--inference-steps", type=int, default=8)
     ap.add_argument("--precision", default="auto", choices=("auto", "fp32", "bf16"))
-    ap.add_argument("--normalization", default="minmax", choices=("minmax", "standard"),
-                    help="of inputs and action targets; standard turns the sampler's clipping to [-1, 1] off")
+    ap.add_argument(
+        "--normalization",
+        default="minmax",
+        choices=("minmax", "standard"),
+        help="of inputs and action targets; standard turns the sampler's clipping to [-1, 1] off",
+    )
     ap.add_argument("--no-ema", action="store_true", help="evaluate the trained weights, not their EMA")
     ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--eval-every", type=int, default=10)

@@ -34,7 +34,6 @@ def main() -> None:
     args = ap.parse_args()
 
     import torch
-
     from pst.data.demos import collect_demos, load_demos
     from pst.data.windows import make_dataset
     from pst.policies import DiffusionConfig, Normalizer, make_policy
@@ -58,7 +57,13 @@ def main() -> None:
         def predict(xb):
             return net(xb).view(-1, chunk, d_out)
     else:
-        cfg = replace(DiffusionConfig(), n_layers=args.layers, d_model=args.width, attn_dropout=0.0, n_cond_layers=args.cond_layers)
+        cfg = replace(
+            DiffusionConfig(),
+            n_layers=args.layers,
+            d_model=args.width,
+            attn_dropout=0.0,
+            n_cond_layers=args.cond_layers,
+        )
         net = make_policy(cfg, d_in, d_out).model
 
         def predict(xb):
@@ -77,7 +82,10 @@ def main() -> None:
         if step % (args.steps // 5) == 0:
             with torch.no_grad():
                 mse = ((predict(x[:4000]) - y[:4000]) ** 2).mean().item()
-            print(f"{args.network} step {step}: train MSE {mse:.5f} (RMS {np.sqrt(mse) * px_per_unit:.1f} px), {time.time() - t0:.0f} s", flush=True)
+            print(
+                f"{args.network} step {step}: train MSE {mse:.5f} (RMS {np.sqrt(mse) * px_per_unit:.1f} px), {time.time() - t0:.0f} s",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

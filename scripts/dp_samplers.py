@@ -28,7 +28,6 @@ def main() -> None:
     args = ap.parse_args()
 
     import torch
-
     from pst.eval.rollout import rollout
     from pst.eval.sets import make_eval_sets
     from pst.tasks import get_task
@@ -52,14 +51,32 @@ def main() -> None:
         row = {"sampler": sampler, "steps": int(steps), "eval_s": wall, "threads": torch.get_num_threads()}
         for split in ("id", "ood"):
             m = splits == split
-            row[split] = {"n": int(m.sum()), "success": float(res.success[m].mean()), "final_reward": float(res.final_reward[m].mean())}
+            row[split] = {
+                "n": int(m.sum()),
+                "success": float(res.success[m].mean()),
+                "final_reward": float(res.final_reward[m].mean()),
+            }
         rows.append(row)
-        print(f"{sampler.upper()} {steps:>3} steps: ID success {row['id']['success']:.2f} reward {row['id']['final_reward']:7.1f} | "
-              f"OOD success {row['ood']['success']:.2f} reward {row['ood']['final_reward']:7.1f} | {wall:6.1f} s", flush=True)
+        print(
+            f"{sampler.upper()} {steps:>3} steps: ID success {row['id']['success']:.2f} reward {row['id']['final_reward']:7.1f} | "
+            f"OOD success {row['ood']['success']:.2f} reward {row['ood']['final_reward']:7.1f} | {wall:6.1f} s",
+            flush=True,
+        )
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"checkpoint": str(args.checkpoint), "n_id": args.n_id, "n_ood": args.n_ood,
-                                        "eval_seed": args.eval_seed, "rows": rows}, indent=1) + "\n")
+        args.out.write_text(
+            json.dumps(
+                {
+                    "checkpoint": str(args.checkpoint),
+                    "n_id": args.n_id,
+                    "n_ood": args.n_ood,
+                    "eval_seed": args.eval_seed,
+                    "rows": rows,
+                },
+                indent=1,
+            )
+            + "\n"
+        )
         print(f"wrote {args.out}")
 
 

@@ -24,7 +24,9 @@ def main() -> None:
 
     results = json.loads((args.run / "results.json").read_text())
     rows = summary(results["episodes"])
-    print(f"{results['config']['policy']} on {results['config']['env']}, seeds {results['seeds']}: {results['command']}")
+    print(
+        f"{results['config']['policy']} on {results['config']['env']}, seeds {results['seeds']}: {results['command']}"
+    )
     print(summary_markdown(rows))
     if rows != results["summary"]:
         raise SystemExit("the recomputed summary differs from the one stored in results.json")

@@ -53,20 +53,21 @@ def _label(space: str, lam: float | None) -> str:
 def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
     """The validation record of one task's runs."""
     import numpy as np
-    from scipy.stats import spearmanr
-
     from pst.data.dataset import read_dataset
     from pst.eval.coverage import coverage
     from pst.eval.sets import EvalSets
     from pst.tasks import get_task
     from pst.transforms.locality import DEFAULT_QUANTILE, choose_lam, episode_distances
+    from scipy.stats import spearmanr
 
     env = results[0]["config"]["env"]
     for key in ("dataset", "eval_sets"):
         found = {json.dumps(r[key], sort_keys=True) for r in results}
         if len(found) > 1:
-            raise ValueError(f"runs: the {env} runs differ in {key} ({', '.join(sorted(found))}); merge only runs "
-                             "of one dataset and one set of evaluation starts")  # fmt: skip
+            raise ValueError(
+                f"runs: the {env} runs differ in {key} ({', '.join(sorted(found))}); merge only runs "
+                "of one dataset and one set of evaluation starts"
+            )
     task = get_task(env)
     data = read_dataset(results[0]["dataset"])
     sets = EvalSets.load(results[0]["_run"] / "eval_sets.npz")
@@ -78,8 +79,13 @@ def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
     ood = {v: (row["ood"]["final_reward"]["mean"], row["ood"]["final_reward"]["std"]) for v, row in rows.items()}
     t2 = {lam: ood[("T2", lam)] for (space, lam) in rows if space == "T2"}
     best = max(t2, key=lambda lam: t2[lam][0]) if t2 else None
-    record: dict[str, Any] = {"env": env, "runs": [str(r["_run"]) for r in results], "auto_lam": auto,
-                              "task_lam": float(task.default_lam), "best_lam": best}  # fmt: skip
+    record: dict[str, Any] = {
+        "env": env,
+        "runs": [str(r["_run"]) for r in results],
+        "auto_lam": auto,
+        "task_lam": float(task.default_lam),
+        "best_lam": best,
+    }
     record["ood_reward"] = {_label(*v): {"mean": m, "std": s} for v, (m, s) in ood.items()}
     if auto in t2 and best is not None:
         best_mean, best_std = t2[best]
@@ -114,32 +120,53 @@ def markdown(records: list[dict[str, Any]]) -> str:
             return "n/a"
         return f"{stat['mean']:.2f}" + ("" if stat["std"] is None else f" ± {stat['std']:.2f}")
 
-    lines = ["| task | auto λ | paper λ | best ablation λ | T2 auto OOD | T2 best OOD | T1 OOD | within 1 std of best | "
-             "≥ T1 | ρ (all) | ρ (admissible) |", "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| task | auto λ | paper λ | best ablation λ | T2 auto OOD | T2 best OOD | T1 OOD | within 1 std of best | "
+        "≥ T1 | ρ (all) | ρ (admissible) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in records:
         rew = r["ood_reward"]
         auto, best = _label("T2", r["auto_lam"]), None if r["best_lam"] is None else _label("T2", r["best_lam"])
-        cells = [r["env"], f"{r['auto_lam']:g}", f"{r['task_lam']:g}", "-" if best is None else f"{r['best_lam']:g}",
-                 fmt(rew[auto]) if auto in rew else "not trained", fmt(rew[best]) if best else "-",
-                 fmt(rew["T1"]) if "T1" in rew else "-",
-                 str(r.get("auto_within_one_std_of_best", "-")), str(r.get("auto_not_below_t1", "-")),
-                 "-" if r["rho_all"] is None else f"{r['rho_all']:.2f}",
-                 "-" if r["rho_admissible"] is None else f"{r['rho_admissible']:.2f}"]  # fmt: skip
+        cells = [
+            r["env"],
+            f"{r['auto_lam']:g}",
+            f"{r['task_lam']:g}",
+            "-" if best is None else f"{r['best_lam']:g}",
+            fmt(rew[auto]) if auto in rew else "not trained",
+            fmt(rew[best]) if best else "-",
+            fmt(rew["T1"]) if "T1" in rew else "-",
+            str(r.get("auto_within_one_std_of_best", "-")),
+            str(r.get("auto_not_below_t1", "-")),
+            "-" if r["rho_all"] is None else f"{r['rho_all']:.2f}",
+            "-" if r["rho_admissible"] is None else f"{r['rho_admissible']:.2f}",
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     for r in records:
-        lines += ["", f"{r['env']} ({r['states']} states): uncovered OOD share and OOD final reward per space", "",
-                  "| space | uncovered OOD | OOD final reward | admissible |", "|---|---|---|---|"]  # fmt: skip
+        lines += [
+            "",
+            f"{r['env']} ({r['states']} states): uncovered OOD share and OOD final reward per space",
+            "",
+            "| space | uncovered OOD | OOD final reward | admissible |",
+            "|---|---|---|---|",
+        ]
         for label, share in r["uncovered"].items():
-            lines.append(f"| {label} | {100 * share:.1f}% | {fmt(r['ood_reward'][label])} | "
-                         f"{'yes' if label in r['admissible'] else 'no'} |")  # fmt: skip
+            lines.append(
+                f"| {label} | {100 * share:.1f}% | {fmt(r['ood_reward'][label])} | "
+                f"{'yes' if label in r['admissible'] else 'no'} |"
+            )
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("runs", nargs="+", type=Path, help="run directories of train.py (finished)")
-    p.add_argument("--states", choices=("expert", "initial"), default="expert",
-                   help="coverage of the expert's states from each start, or of the initial states (default: expert)")
+    p.add_argument(
+        "--states",
+        choices=("expert", "initial"),
+        default="expert",
+        help="coverage of the expert's states from each start, or of the initial states (default: expert)",
+    )
     p.add_argument("--json", type=Path, default=None, help="also write the records as JSON")
     args = p.parse_args(argv)
     from pst.cli import report_errors

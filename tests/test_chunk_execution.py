@@ -7,7 +7,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from pst.data.episode import Episode
 from pst.data.windows import make_dataset
 from pst.eval.rollout import rollout
@@ -53,7 +52,9 @@ class ReplayEnv:
 
     def _obs(self) -> Observation:
         o = self.episode.obs
-        return Observation(o.ee[self.t][None], o.entities[self.t][None], o.targets[self.t][None], o.extras[self.t][None])
+        return Observation(
+            o.ee[self.t][None], o.entities[self.t][None], o.targets[self.t][None], o.extras[self.t][None]
+        )
 
     def reset(self) -> Observation:
         self.t = 0
@@ -74,9 +75,16 @@ class ReplayEnv:
 def test_executed_actions_are_the_demonstrated_ones(kind, history, chunk, n_exec):
     episode = hand_made_episode(40)
     space = ProblemSpace(
-        kind=kind, dim=2, frame="translation", action="absolute", entity_names=("block",), target_names=("goal",),
-        lam=60.0 if kind == "T2" else None, history=history, chunk=chunk,
-    )  # fmt: skip
+        kind=kind,
+        dim=2,
+        frame="translation",
+        action="absolute",
+        entity_names=("block",),
+        target_names=("goal",),
+        lam=60.0 if kind == "T2" else None,
+        history=history,
+        chunk=chunk,
+    )
     data = make_dataset([episode], space)
     identity_x = Normalizer(torch.ones(data.x.shape[1]), torch.zeros(data.x.shape[1]))
     identity_y = Normalizer(torch.ones(data.y.shape[2]), torch.zeros(data.y.shape[2]))

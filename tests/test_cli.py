@@ -8,7 +8,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from pst.cli import build_parser, main
 from pst.data.dataset import Layout, read_dataset, write_dataset
 from pst.data.episode import Episode
@@ -39,12 +38,22 @@ def test_info_prints_metadata_and_each_episode(tmp_path, capsys):
     episodes = [
         Episode(
             Observation(np.zeros((T, 3)), np.zeros((T, 1, 3)), np.zeros((T, 1, 2)), np.zeros((T, 0))),
-            np.zeros((T, 2)), -np.arange(1.0, T + 1), np.array([800.0, 760.0, 0.5]), T == 4,
+            np.zeros((T, 2)),
+            -np.arange(1.0, T + 1),
+            np.array([800.0, 760.0, 0.5]),
+            T == 4,
         )
         for T in (4, 9)
     ]
-    path = write_dataset(tmp_path / "d.mcap", episodes, layout=layout, task="rust-pusht", params={"horizon": 300},
-                         seed=7, source="scripted expert")
+    path = write_dataset(
+        tmp_path / "d.mcap",
+        episodes,
+        layout=layout,
+        task="rust-pusht",
+        params={"horizon": 300},
+        seed=7,
+        source="scripted expert",
+    )
     assert main(["info", str(path)]) == 0
     out = capsys.readouterr().out
     assert "rust-pusht" in out and "seed 7" in out and "scripted expert" in out and "'horizon': 300" in out

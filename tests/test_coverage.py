@@ -8,14 +8,12 @@ import json
 
 import numpy as np
 import pytest
-
 from pst.cli import main
 from pst.data.episode import Episode
 from pst.eval.coverage import EvalStates, coverage, space_coverage, standardiser
 from pst.eval.sets import EvalSets
 from pst.transforms import ProblemSpace
 from pst.transforms.observation import Observation
-
 from test_pipeline import ReachEnv, ReachTask
 
 H = 1.0
@@ -102,8 +100,13 @@ class ExpertReachTask(ReachTask):
             steps.append((obs, action))
             obs, _, _ = env.step(action)
         return [
-            Episode(Observation.stack([o[i] for o, _ in steps]), np.stack([a[i] for _, a in steps]),
-                    np.zeros(self.horizon), inits[i], True)  # fmt: skip
+            Episode(
+                Observation.stack([o[i] for o, _ in steps]),
+                np.stack([a[i] for _, a in steps]),
+                np.zeros(self.horizon),
+                inits[i],
+                True,
+            )
             for i in range(len(inits))
         ]
 
@@ -207,7 +210,14 @@ def test_pst_coverage_refuses_a_dataset_of_an_unknown_task(tmp_path, capsys):
     from pst.data.dataset import write_dataset
 
     task = ReachTask()
-    path = write_dataset(tmp_path / "toy.mcap", task.collect_demos(6, 0), layout=task.layout, task=task.name,
-                         params={}, seed=0, source="scripted expert")  # fmt: skip
+    path = write_dataset(
+        tmp_path / "toy.mcap",
+        task.collect_demos(6, 0),
+        layout=task.layout,
+        task=task.name,
+        params={},
+        seed=0,
+        source="scripted expert",
+    )
     assert main(["coverage", str(path)]) == 2
     assert "not of a task pst knows" in capsys.readouterr().err

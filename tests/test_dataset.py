@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
-
 from pst.data import dataset as ds
 from pst.data.dataset import DatasetError, Layout, read_dataset, write_dataset
 from pst.data.episode import Episode
@@ -62,7 +61,9 @@ def _assert_same(a: Episode, b: Episode) -> None:
 def test_round_trip_is_bit_exact(tmp_path, layout):
     rng = np.random.default_rng(3)
     episodes = [_random_episode(rng, layout, T) for T in (1, 7, 30)]
-    path = write_dataset(tmp_path / "d.mcap", episodes, layout=layout, task="t", params={"r": [32, 180]}, seed=5, source="test")
+    path = write_dataset(
+        tmp_path / "d.mcap", episodes, layout=layout, task="t", params={"r": [32, 180]}, seed=5, source="test"
+    )
     data = read_dataset(path)
     assert len(data.episodes) == 3
     for a, b in zip(episodes, data.episodes):
@@ -80,7 +81,9 @@ def test_empty_dataset_and_no_seed_round_trip(tmp_path):
 def test_file_is_self_describing_for_plain_mcap_readers(tmp_path):
     """Without pst: the mcap package finds the metadata, and every message validates against its schema."""
     rng = np.random.default_rng(0)
-    write_dataset(tmp_path / "d.mcap", [_random_episode(rng, SE3, 4)], layout=SE3, task="t", params={}, seed=1, source="x")
+    write_dataset(
+        tmp_path / "d.mcap", [_random_episode(rng, SE3, 4)], layout=SE3, task="t", params={}, seed=1, source="x"
+    )
     with open(tmp_path / "d.mcap", "rb") as f:
         reader = make_reader(f)
         assert reader.get_header().profile == "pst"
@@ -95,8 +98,16 @@ def test_file_is_self_describing_for_plain_mcap_readers(tmp_path):
             topics.append(channel.topic)
     assert topics == ["/pst/step"] * 4 + ["/pst/episode"]
     # The schema pins every length: an SE(3) step with a 3-number pose is invalid.
-    good = {"episode": 0, "step": 0, "ee": [0.0] * 7, "entities": {"cube": [0.0] * 7, "peg": [0.0] * 7},
-            "targets": {"goal": [0.0] * 3}, "extras": {"gripper": 1.0}, "action": [0.0] * 4, "reward": 0.0}
+    good = {
+        "episode": 0,
+        "step": 0,
+        "ee": [0.0] * 7,
+        "entities": {"cube": [0.0] * 7, "peg": [0.0] * 7},
+        "targets": {"goal": [0.0] * 3},
+        "extras": {"gripper": 1.0},
+        "action": [0.0] * 4,
+        "reward": 0.0,
+    }
     jsonschema.validate(good, schemas["/pst/step"])
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate({**good, "ee": [0.0] * 3}, schemas["/pst/step"])
@@ -106,8 +117,15 @@ def test_file_is_self_describing_for_plain_mcap_readers(tmp_path):
 
 def test_log_times_follow_dt_across_episodes(tmp_path):
     rng = np.random.default_rng(0)
-    write_dataset(tmp_path / "d.mcap", [_random_episode(rng, SE2, n) for n in (2, 3)], layout=SE2, task="t", params={},
-                  seed=0, source="x")
+    write_dataset(
+        tmp_path / "d.mcap",
+        [_random_episode(rng, SE2, n) for n in (2, 3)],
+        layout=SE2,
+        task="t",
+        params={},
+        seed=0,
+        source="x",
+    )
     with open(tmp_path / "d.mcap", "rb") as f:
         times = [m.log_time for _, c, m in make_reader(f).iter_messages(topics=["/pst/step"], log_time_order=False)]
     assert times == [0, 100_000_000, 200_000_000, 300_000_000, 400_000_000]
@@ -116,7 +134,10 @@ def test_log_times_follow_dt_across_episodes(tmp_path):
 @pytest.mark.parametrize(
     ("change", "match"),
     [
-        (lambda e: Episode(e.obs, e.actions[:, :1], e.rewards, e.init, e.success), r"episodes\[1\]\.actions: expected shape \(T, D_a\)"),
+        (
+            lambda e: Episode(e.obs, e.actions[:, :1], e.rewards, e.init, e.success),
+            r"episodes\[1\]\.actions: expected shape \(T, D_a\)",
+        ),
         (lambda e: Episode(e.obs, e.actions, e.rewards, e.init[:2], e.success), r"episodes\[1\]\.init"),
         (lambda e: Episode(e.obs[:-1], e.actions, e.rewards, e.init, e.success), r"episodes\[1\]\.obs\.ee"),
         (lambda e: Episode(e.obs, e.actions * np.nan, e.rewards, e.init, e.success), r"non-finite"),
@@ -170,8 +191,15 @@ def test_failure_mid_write_leaves_old_file_and_no_temp(tmp_path, monkeypatch):
 @pytest.fixture
 def written(tmp_path):
     rng = np.random.default_rng(0)
-    path = write_dataset(tmp_path / "d.mcap", [_random_episode(rng, SE2, 50) for _ in range(4)], layout=SE2, task="t",
-                         params={}, seed=0, source="x")
+    path = write_dataset(
+        tmp_path / "d.mcap",
+        [_random_episode(rng, SE2, 50) for _ in range(4)],
+        layout=SE2,
+        task="t",
+        params={},
+        seed=0,
+        source="x",
+    )
     return path, path.read_bytes()
 
 

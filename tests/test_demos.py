@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from pst.data.demos import collect_demos, load_demos
 from pst.tasks import get_task
 

@@ -328,8 +328,14 @@ def test_write_report_makes_figures_and_markdown(tmp_path):
     for name in figures.values():
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     report = (tmp_path / "report.md").read_text()
-    for needle in ("python train.py --env fake-ring", "mean over 2 training seed", "![binned](binned.png)",
-                   "| T2 λ=0.5 |", "| T2 λ=1 |", "not a best case"):  # fmt: skip
+    for needle in (
+        "python train.py --env fake-ring",
+        "mean over 2 training seed",
+        "![binned](binned.png)",
+        "| T2 λ=0.5 |",
+        "| T2 λ=1 |",
+        "not a best case",
+    ):
         assert needle in report
     assert not list(tmp_path.glob(".*tmp"))  # atomic writes leave no temp files
 

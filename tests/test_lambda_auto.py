@@ -9,14 +9,12 @@ import re
 
 import numpy as np
 import pytest
-
 from pst import pipeline
 from pst.cli import lam_values, main
 from pst.data.dataset import Layout, write_dataset
 from pst.data.episode import Episode
 from pst.transforms.locality import DEFAULT_QUANTILE, choose_lam, ee_distances, episode_distances
 from pst.transforms.observation import Observation
-
 from test_pipeline import ReachTask, tiny_config
 
 LAYOUT = Layout("SE2", ("block",), ("goal",), (), ("x", "y"), ("x", "y", "theta"), 0.1)
@@ -36,8 +34,9 @@ def episode(block_x, goal_x, ee_x=0.0) -> Episode:
 
 
 def write(tmp_path, episodes, layout=LAYOUT, name="d.mcap"):
-    return write_dataset(tmp_path / name, episodes, layout=layout, task="rust-pusht", params={}, seed=0,
-                         source="scripted expert")  # fmt: skip
+    return write_dataset(
+        tmp_path / name, episodes, layout=layout, task="rust-pusht", params={}, seed=0, source="scripted expert"
+    )
 
 
 # --- the statistic -------------------------------------------------------------------------
@@ -210,8 +209,9 @@ def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_record
     again = pipeline.run(cfg, out, task=task, log=lambda *_: None)
     assert again["episodes"] == results["episodes"]
     with pytest.raises(ValueError, match="differs in auto_lam"):
-        pipeline.run(tiny_config(tmp_path, spaces=("T2",), seeds=(0,), lams=(auto, 5.0)), out, task=task,
-                     log=lambda *_: None)  # fmt: skip
+        pipeline.run(
+            tiny_config(tmp_path, spaces=("T2",), seeds=(0,), lams=(auto, 5.0)), out, task=task, log=lambda *_: None
+        )
 
 
 def test_a_run_without_auto_records_no_choice(tmp_path):

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from pst.cli import main
 from pst.data.dataset import Layout, write_dataset
 from pst.data.episode import Episode
@@ -18,9 +17,11 @@ def random_obs(rng: np.random.Generator, dim: int, n: int) -> Observation:
     if dim == 2:
         pose = lambda *s: np.concatenate([rng.uniform(-2, 2, (*s, 2)), rng.uniform(-3, 3, (*s, 1))], -1)  # noqa: E731
     else:
+
         def pose(*s):
             q = rng.normal(size=(*s, 4))
             return np.concatenate([rng.uniform(-2, 2, (*s, 3)), q / np.linalg.norm(q, axis=-1, keepdims=True)], -1)
+
     return Observation(pose(n, 1), pose(n, 1, 2), rng.uniform(-2, 2, (n, 1, 1, dim)), np.zeros((n, 1, 0)))
 
 
@@ -29,9 +30,18 @@ def test_distances_are_the_norms_of_t1_positions_and_beyond_counts_what_t2_clips
     obs = random_obs(np.random.default_rng(dim), dim, 300)
     names = ("block", "tool"), ("goal",)
     spaces = {
-        kind: ProblemSpace(kind=kind, dim=dim, frame=frame, action="delta", entity_names=names[0], target_names=names[1],
-                           lam=1.5 if kind == "T2" else None, history=1, chunk=1,
-                           rotation="sincos" if dim == 2 else "quat")  # fmt: skip
+        kind: ProblemSpace(
+            kind=kind,
+            dim=dim,
+            frame=frame,
+            action="delta",
+            entity_names=names[0],
+            target_names=names[1],
+            lam=1.5 if kind == "T2" else None,
+            history=1,
+            chunk=1,
+            rotation="sincos" if dim == 2 else "quat",
+        )
         for kind in ("T1", "T2")
     }
     t1, t2 = (spaces[k].transform_obs(obs) for k in ("T1", "T2"))
@@ -64,8 +74,9 @@ def test_info_prints_the_share_beyond_each_lambda(tmp_path, capsys):
     block[:, 0, 0] = [10.0, 20.0, 30.0, 40.0]
     obs = Observation(np.zeros((T, 3)), block, np.full((T, 1, 2), [0.0, 100.0]), np.zeros((T, 0)))
     episode = Episode(obs, np.zeros((T, 2)), np.zeros(T), np.array([10.0, 0.0, 0.0]), True)
-    path = write_dataset(tmp_path / "d.mcap", [episode], layout=layout, task="rust-pusht", params={}, seed=0,
-                         source="scripted expert")  # fmt: skip
+    path = write_dataset(
+        tmp_path / "d.mcap", [episode], layout=layout, task="rust-pusht", params={}, seed=0, source="scripted expert"
+    )
     assert main(["info", str(path), "--lam", "25,150"]) == 0
     rows = {line.split()[0]: line.split()[1:] for line in capsys.readouterr().out.splitlines() if line.strip()}
     assert rows["block"][-2:] == ["50.0%", "0.0%"] and rows["goal"][-2:] == ["100.0%", "0.0%"]

@@ -8,17 +8,15 @@ import math
 import gymnasium as gym
 import mujoco
 import numpy as np
+import pst.envs  # noqa: F401  (registers the ids)
 import pytest
 from gymnasium.utils.env_checker import check_env
 from metaworld.envs.sawyer_assembly_peg_v3 import SawyerNutAssemblyEnvV3
 from metaworld.envs.sawyer_pick_place_v3 import SawyerPickPlaceEnvV3
-
-import pst.envs  # noqa: F401  (registers the ids)
-from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv
-from pst.envs.metaworld import assembly, pickplace
+from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv, assembly, pickplace
 from pst.envs.metaworld.common import HAND_QUAT_DEFAULT
-from pst.transforms.rotations import quat_mul, quat_of_yaw, yaw_of_quat
 from pst.envs.metaworld.pickplace import _CubePickPlaceSim
+from pst.transforms.rotations import quat_mul, quat_of_yaw, yaw_of_quat
 
 
 @pytest.fixture(scope="module")
@@ -202,7 +200,9 @@ def test_pickplace_refuses_the_back_corners_beyond_reach(pp):
 # ---- resets, seeding, conventions, bad input ------------------------------------------------
 
 
-@pytest.mark.parametrize("env_name, pose, other", [("pp", (0.2, 0.45), (-0.4, 0.69)), ("asm", (0.2, 0.45, 1.0), (-0.4, 0.69, 5.0))])
+@pytest.mark.parametrize(
+    "env_name, pose, other", [("pp", (0.2, 0.45), (-0.4, 0.69)), ("asm", (0.2, 0.45, 1.0), (-0.4, 0.69, 5.0))]
+)
 def test_reset_to_a_pose_is_bit_identical_whatever_ran_before(request, env_name, pose, other):
     env = request.getfixturevalue(env_name)
     first, _ = env.reset(options={"object_pose": pose})

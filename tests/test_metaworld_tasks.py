@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-
 from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv, assembly, pickplace
 from pst.envs.metaworld.experts import assembly_expert, pickplace_expert
 from pst.eval.parallel import ProcessBatchEnv
@@ -116,7 +115,9 @@ def test_collect_demos_records_structured_episodes():
         np.testing.assert_array_equal(e.actions, pickplace_expert(e.obs))
 
 
-@pytest.mark.parametrize("name, frame, d_a", [("metaworld-pickplace", "translation", 4), ("metaworld-assembly", "yaw", 5)])
+@pytest.mark.parametrize(
+    "name, frame, d_a", [("metaworld-pickplace", "translation", 4), ("metaworld-assembly", "yaw", 5)]
+)
 def test_problem_spaces(name, frame, d_a):
     task = get_task(name)
     t2 = task.problem_space("T2", None, 2, 10)
@@ -172,7 +173,10 @@ def _run_expert(env, expert, pose) -> bool:
 
 @pytest.mark.parametrize(
     "name, env_cls, expert",
-    [("metaworld-pickplace", MetaWorldPickPlaceEnv, pickplace_expert), ("metaworld-assembly", MetaWorldAssemblyEnv, assembly_expert)],
+    [
+        ("metaworld-pickplace", MetaWorldPickPlaceEnv, pickplace_expert),
+        ("metaworld-assembly", MetaWorldAssemblyEnv, assembly_expert),
+    ],
 )
 def test_experts_succeed_on_seeded_id_starts(name, env_cls, expert):
     env = env_cls()
@@ -185,7 +189,10 @@ def test_experts_succeed_on_seeded_id_starts(name, env_cls, expert):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "name, env_cls, expert",
-    [("metaworld-pickplace", MetaWorldPickPlaceEnv, pickplace_expert), ("metaworld-assembly", MetaWorldAssemblyEnv, assembly_expert)],
+    [
+        ("metaworld-pickplace", MetaWorldPickPlaceEnv, pickplace_expert),
+        ("metaworld-assembly", MetaWorldAssemblyEnv, assembly_expert),
+    ],
 )
 @pytest.mark.parametrize("split", ["id", "ood"])
 def test_experts_meet_their_rate_on_100_starts(name, env_cls, expert, split):

@@ -10,7 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from pst.eval.report import EPISODE_KEYS
 from pst.pipeline import make_run_config
 
@@ -20,9 +19,28 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.parametrize("env", ["metaworld-pickplace", "metaworld-assembly"])
 def test_train_py_runs_end_to_end(tmp_path, env):
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "train.py"), "--env", env, "--out", str(out), "--device", "cpu",
-           "--data-dir", str(tmp_path / "data"), "--demos", "3", "--eval-id", "3", "--eval-ood", "5",
-           "--seeds", "1", "--epochs", "1"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(ROOT / "train.py"),
+        "--env",
+        env,
+        "--out",
+        str(out),
+        "--device",
+        "cpu",
+        "--data-dir",
+        str(tmp_path / "data"),
+        "--demos",
+        "3",
+        "--eval-id",
+        "3",
+        "--eval-ood",
+        "5",
+        "--seeds",
+        "1",
+        "--epochs",
+        "1",
+    ]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-4000:]
     results = json.loads((out / "results.json").read_text())

@@ -7,7 +7,6 @@ import os
 
 import numpy as np
 import torch
-
 from pst.envs.metaworld.assembly import MetaWorldAssemblyEnv
 from pst.envs.metaworld.pickplace import MetaWorldPickPlaceEnv
 from pst.eval.parallel import ProcessBatchEnv

@@ -33,13 +33,28 @@ class ReachTask(Task):
     n_demos = 8
     n_eval_id = 6
     n_eval_ood = 10
-    layout = Layout(pose="SE2", entities=("marker",), targets=("origin",), extras=(), actions=("x", "y"),
-                    init=("x", "y", "theta"), dt=0.1)  # fmt: skip
+    layout = Layout(
+        pose="SE2",
+        entities=("marker",),
+        targets=("origin",),
+        extras=(),
+        actions=("x", "y"),
+        init=("x", "y", "theta"),
+        dt=0.1,
+    )
 
     def problem_space(self, kind, lam, history, chunk):
-        return ProblemSpace(kind=kind, dim=2, frame="translation", action="absolute", entity_names=("marker",),
-                            target_names=("origin",), lam=lam if kind == "T2" else None, history=history,
-                            chunk=chunk)  # fmt: skip
+        return ProblemSpace(
+            kind=kind,
+            dim=2,
+            frame="translation",
+            action="absolute",
+            entity_names=("marker",),
+            target_names=("origin",),
+            lam=lam if kind == "T2" else None,
+            history=history,
+            chunk=chunk,
+        )
 
     def sample_initial_states(self, split, n, seed):
         rng = np.random.default_rng(seed)
@@ -123,8 +138,15 @@ def tiny_base() -> TrainConfig:
 
 
 def tiny_config(tmp_path, **kw):
-    args = dict(spaces=("P", "T2"), seeds=(0, 1), epochs=2, data_dir=str(tmp_path / "data"), device="cpu",
-                task=ReachTask(), base=tiny_base())  # fmt: skip
+    args = dict(
+        spaces=("P", "T2"),
+        seeds=(0, 1),
+        epochs=2,
+        data_dir=str(tmp_path / "data"),
+        device="cpu",
+        task=ReachTask(),
+        base=tiny_base(),
+    )
     args.update(kw)
     return make_run_config("toy-reach", "mlp", "default", **args)
 
@@ -164,8 +186,18 @@ def test_profiles_resolve_to_the_paper_or_the_quick_values():
 
 
 def test_explicit_options_override_the_profile():
-    cfg = make_run_config("rust-pusht", "mlp", "paper", task=PushTStandIn(), epochs=3, seeds=(4, 7), lams=(5, 20),
-                          demos=2, eval_id=1, eval_ood=2)  # fmt: skip
+    cfg = make_run_config(
+        "rust-pusht",
+        "mlp",
+        "paper",
+        task=PushTStandIn(),
+        epochs=3,
+        seeds=(4, 7),
+        lams=(5, 20),
+        demos=2,
+        eval_id=1,
+        eval_ood=2,
+    )
     assert cfg.train.epochs == 3 and cfg.train.checkpoint_every == 3
     assert cfg.seeds == (4, 7) and cfg.lams == (5.0, 20.0)
     assert (cfg.demos, cfg.eval_id, cfg.eval_ood) == (2, 1, 2)
@@ -212,7 +244,12 @@ def test_run_writes_results_report_and_figures(tmp_path):
     assert {(e["space"], e["seed"]) for e in episodes} == {("P", 0), ("P", 1), ("T2", 0), ("T2", 1)}
     assert sum(e["split"] == "ood" for e in episodes) == 4 * cfg.eval_ood
     # Every space and seed was scored on the very same starts.
-    starts = {(e["space"], e["seed"]): [tuple(x["init"]) for x in episodes if (x["space"], x["seed"]) == (e["space"], e["seed"])] for e in episodes}  # noqa: E501
+    starts = {
+        (e["space"], e["seed"]): [
+            tuple(x["init"]) for x in episodes if (x["space"], x["seed"]) == (e["space"], e["seed"])
+        ]
+        for e in episodes
+    }  # noqa: E501
     assert len({tuple(v) for v in starts.values()}) == 1
     for name in ("report.md", "binned.png", "heatmaps.png", "eval_sets.npz", "run_config.json"):
         assert (out / name).is_file()
@@ -268,13 +305,33 @@ def test_diffusion_policy_runs_through_the_same_pipeline(tmp_path):
     from pst.policies import DiffusionConfig
 
     base = TrainConfig(
-        policy=DiffusionConfig(n_layers=1, d_model=32, n_heads=2, chunk=4, n_action_steps=2, num_train_timesteps=10,
-                               num_inference_steps=4, warmup_steps=0),
-        epochs=1, batch_size=32,
-    )  # fmt: skip
-    cfg = make_run_config("toy-reach", "diffusion", "default", spaces=("P", "T1"), seeds=(0,), epochs=1,
-                          data_dir=str(tmp_path / "data"), device="cpu", task=ReachTask(), base=base,
-                          eval_id=3, eval_ood=4)  # fmt: skip
+        policy=DiffusionConfig(
+            n_layers=1,
+            d_model=32,
+            n_heads=2,
+            chunk=4,
+            n_action_steps=2,
+            num_train_timesteps=10,
+            num_inference_steps=4,
+            warmup_steps=0,
+        ),
+        epochs=1,
+        batch_size=32,
+    )
+    cfg = make_run_config(
+        "toy-reach",
+        "diffusion",
+        "default",
+        spaces=("P", "T1"),
+        seeds=(0,),
+        epochs=1,
+        data_dir=str(tmp_path / "data"),
+        device="cpu",
+        task=ReachTask(),
+        base=base,
+        eval_id=3,
+        eval_ood=4,
+    )
     assert (cfg.train.policy.history, cfg.train.policy.chunk) == (2, 4)
     results = run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
     assert len(results["episodes"]) == 2 * 7
@@ -290,14 +347,28 @@ def test_parallel_trainings_equal_sequential_ones(tmp_path):
     torch.set_num_threads(1)  # what each worker process uses on a 2-core machine
     try:
         for workers in (1, 2):
-            cfg = make_run_config("toy-reach", "mlp", "paper", spaces=("P", "T2"), seeds=(0, 1), epochs=3,
-                                  data_dir=str(tmp_path / "data"), device="cpu", task=ReachTask(), base=base,
-                                  eval_id=3, eval_ood=4, workers=workers)  # fmt: skip
+            cfg = make_run_config(
+                "toy-reach",
+                "mlp",
+                "paper",
+                spaces=("P", "T2"),
+                seeds=(0, 1),
+                epochs=3,
+                data_dir=str(tmp_path / "data"),
+                device="cpu",
+                task=ReachTask(),
+                base=base,
+                eval_id=3,
+                eval_ood=4,
+                workers=workers,
+            )
             out = tmp_path / f"run-{workers}"
             results = run(cfg, out, task=ReachTask(), log=lambda *_: None)
             assert len(results["episodes"]) == 4 * 7
-            losses[workers] = {p.parent.parent.name + p.parent.name: json.loads(p.read_text())["losses"]
-                               for p in sorted(out.glob("train/*/*/run.json"))}  # fmt: skip
+            losses[workers] = {
+                p.parent.parent.name + p.parent.name: json.loads(p.read_text())["losses"]
+                for p in sorted(out.glob("train/*/*/run.json"))
+            }
     finally:
         torch.set_num_threads(threads)
     assert len(losses[2]) == 4 and losses[1] == losses[2]

@@ -7,8 +7,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import torch
-from torch import nn
-
 from pst.policies import (
     DiffusionConfig,
     DiffusionPolicy,
@@ -21,8 +19,11 @@ from pst.policies import (
 )
 from pst.train.config import paper_config
 from pst.train.ema import EMA
+from torch import nn
 
-TINY_DP = DiffusionConfig(n_layers=2, n_heads=2, d_model=32, chunk=6, n_action_steps=3, num_train_timesteps=5, num_inference_steps=5)
+TINY_DP = DiffusionConfig(
+    n_layers=2, n_heads=2, d_model=32, chunk=6, n_action_steps=3, num_train_timesteps=5, num_inference_steps=5
+)
 
 
 # ---- normaliser ----------------------------------------------------------------------------

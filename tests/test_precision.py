@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from pst.device import bf16_native, resolve_precision
 from pst.train import Agent, TrainConfig, train
 from test_training import TINY_DP, _one_thread, episodes, pusht_like_space  # noqa: F401 (autouse fixture)
@@ -68,8 +67,15 @@ def test_trained_model_samples_actions_inside_the_demonstrated_range(tmp_path: P
 def test_sampler_and_steps_can_be_overridden_at_load(tmp_path: Path):
     policy = replace(TINY_DP, prediction_type="sample")
     cfg = TrainConfig(policy=policy, epochs=1, batch_size=16)
-    res = train(cfg, episodes(n=4), pusht_like_space(policy.history, policy.chunk), tmp_path / "run", seed=0,
-                device="cpu", progress=False)  # fmt: skip
+    res = train(
+        cfg,
+        episodes(n=4),
+        pusht_like_space(policy.history, policy.chunk),
+        tmp_path / "run",
+        seed=0,
+        device="cpu",
+        progress=False,
+    )
     agent = Agent.from_checkpoint(res.checkpoint, device="cpu", sampler="ddim", num_inference_steps=2)
     assert type(agent.policy.sampler).__name__ == "DDIMScheduler"
     assert agent.policy.config.num_inference_steps == 2

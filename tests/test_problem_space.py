@@ -10,10 +10,9 @@ import math
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
+from scipy.spatial.transform import Rotation
 
 # (dim, frame, rotation) combinations a ProblemSpace accepts.
 GEOMETRIES = [
@@ -204,8 +203,7 @@ def random_actions(rng, ps, B):
 
 
 ALL = [
-    (kind, dim, frame, rot, action)
-    for kind, (dim, frame, rot), action in itertools.product(KINDS, GEOMETRIES, ACTIONS)
+    (kind, dim, frame, rot, action) for kind, (dim, frame, rot), action in itertools.product(KINDS, GEOMETRIES, ACTIONS)
 ]
 
 
@@ -352,8 +350,15 @@ def test_pusht_worked_example():
         for k in KINDS
     }
     assert spaces["P"].feature_names == (
-        "ee.x", "ee.y", "block.x", "block.y", "block.cos_theta", "block.sin_theta", "goal.x", "goal.y"
-    )  # fmt: skip
+        "ee.x",
+        "ee.y",
+        "block.x",
+        "block.y",
+        "block.cos_theta",
+        "block.sin_theta",
+        "goal.x",
+        "goal.y",
+    )
     assert spaces["T1"].feature_names == spaces["P"].feature_names[2:]
     np.testing.assert_allclose(spaces["P"].transform_obs(obs), [[100, 200, 250, 200, 0, 1, 256, 256]], atol=1e-12)
     np.testing.assert_allclose(spaces["T1"].transform_obs(obs), [[150, 0, 0, 1, 156, 56]], atol=1e-12)

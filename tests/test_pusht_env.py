@@ -2,10 +2,9 @@
 
 import gymnasium as gym
 import numpy as np
+import pst.envs
 import pytest
 from gymnasium.utils.env_checker import check_env
-
-import pst.envs
 from pst.envs import PushTExpert, RustPushTVec, sample_initial_poses
 
 # gymnasium recommends a symmetric, normalised action space; ours is Chi et al.'s px.

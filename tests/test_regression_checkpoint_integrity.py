@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from pst.data.episode import Episode
 from pst.policies import MLPConfig
 from pst.train import Agent, TrainConfig, train

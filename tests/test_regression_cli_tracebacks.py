@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
 from pst.cli import main
 from pst.fileio import write_text_atomic
 
@@ -60,7 +59,10 @@ def test_info_on_a_missing_file_is_a_usage_error_naming_it(tmp_path, capsys):
 
 def test_the_process_prints_one_line_and_exits_2(tmp_path):
     child = subprocess.run(
-        [sys.executable, "-m", "pst", "info", str(tmp_path / "missing.mcap")], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "pst", "info", str(tmp_path / "missing.mcap")],
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert child.returncode == 2
     _one_line(child.stderr, "missing.mcap")
@@ -99,12 +101,30 @@ def test_debug_and_pst_debug_show_the_traceback(tmp_path, monkeypatch):
     monkeypatch.setenv("PST_DEBUG", "1")
     with pytest.raises(ValueError, match="does not exist"):
         main(["info", missing])
-    child = subprocess.run([sys.executable, "-m", "pst", "--debug", "info", missing], capture_output=True, text=True, timeout=300)
+    child = subprocess.run(
+        [sys.executable, "-m", "pst", "--debug", "info", missing], capture_output=True, text=True, timeout=300
+    )
     assert child.returncode == 1 and "Traceback" in child.stderr
 
 
-TINY_RUN = ["--env", "rust-pusht", "--spaces", "P", "--seeds", "1", "--epochs", "1", "--demos", "2",
-            "--eval-id", "1", "--eval-ood", "1", "--device", "cpu"]  # fmt: skip
+TINY_RUN = [
+    "--env",
+    "rust-pusht",
+    "--spaces",
+    "P",
+    "--seeds",
+    "1",
+    "--epochs",
+    "1",
+    "--demos",
+    "2",
+    "--eval-id",
+    "1",
+    "--eval-ood",
+    "1",
+    "--device",
+    "cpu",
+]
 
 
 def test_train_py_resume_refusal_is_one_line_with_status_2(tmp_path, capsys):
@@ -129,8 +149,19 @@ def test_train_py_damaged_dataset_cache_names_the_file_and_says_to_delete_it(tmp
 
     main_ = _train_py()
     data = tmp_path / "data"
-    cfg = pipeline.make_run_config("rust-pusht", "mlp", "default", spaces=("P",), seeds=(0,), epochs=1, demos=2,
-                                   eval_id=1, eval_ood=1, device="cpu", data_dir=str(data))  # fmt: skip
+    cfg = pipeline.make_run_config(
+        "rust-pusht",
+        "mlp",
+        "default",
+        spaces=("P",),
+        seeds=(0,),
+        epochs=1,
+        demos=2,
+        eval_id=1,
+        eval_ood=1,
+        device="cpu",
+        data_dir=str(data),
+    )
     cache = pipeline.dataset_path(cfg)
     cache.parent.mkdir(parents=True)
     cache.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 100)

@@ -7,9 +7,8 @@ from __future__ import annotations
 
 import gymnasium
 import numpy as np
-import pytest
-
 import pst.envs  # noqa: F401  (registers pst/RustPushT-v0)
+import pytest
 from pst.envs import RustPushTEnv, RustPushTVec
 
 GOOD = np.array([[900.0, 700.0, 0.3], [600.0, 820.0, -1.0]])

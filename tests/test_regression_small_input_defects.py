@@ -14,7 +14,6 @@ import gymnasium
 import numpy as np
 import pytest
 import torch
-
 from pst import transforms
 from pst.envs import PushTExpert, RustPushTEnv, RustPushTVec, sample_initial_poses
 from pst.train.checkpoint import CheckpointError, load_checkpoint
@@ -52,18 +51,25 @@ def test_problem_space_takes_numpy_scalars_for_lam(lam):
     space = ProblemSpace("T2", 2, "full", "absolute", ("block",), lam=lam)
     assert space.to_dict()["lam"] == 150.0 and type(space.to_dict()["lam"]) is float
     projected = space.transform_obs(
-        transforms.Observation(np.zeros((1, 1, 3)), np.array([[[[300.0, 0.0, 0.0]]]]), np.zeros((1, 1, 0, 2)), np.zeros((1, 1, 0)))
+        transforms.Observation(
+            np.zeros((1, 1, 3)), np.array([[[[300.0, 0.0, 0.0]]]]), np.zeros((1, 1, 0, 2)), np.zeros((1, 1, 0))
+        )
     )
     assert np.isclose(projected[0, 0], 150.0)
 
 
-@pytest.mark.parametrize(("lam", "message"), [("150", "real number"), (True, "real number"), (np.float32("nan"), "finite"), (-1, "> 0")])
+@pytest.mark.parametrize(
+    ("lam", "message"), [("150", "real number"), (True, "real number"), (np.float32("nan"), "finite"), (-1, "> 0")]
+)
 def test_problem_space_still_refuses_a_bad_lam(lam, message):
     with pytest.raises(ValueError, match=message):
         ProblemSpace("T2", 2, "full", "absolute", ("block",), lam=lam)
 
 
-@pytest.mark.parametrize(("num_envs", "error"), [(1.5, TypeError), ("3", TypeError), (True, TypeError), (None, TypeError), (0, ValueError), (-2, ValueError)])
+@pytest.mark.parametrize(
+    ("num_envs", "error"),
+    [(1.5, TypeError), ("3", TypeError), (True, TypeError), (None, TypeError), (0, ValueError), (-2, ValueError)],
+)
 def test_rust_pusht_vec_refuses_a_count_that_is_not_a_positive_integer(num_envs, error):
     with pytest.raises(error, match="num_envs"):
         RustPushTVec(num_envs)
@@ -79,7 +85,9 @@ def test_numpy_integers_are_taken_as_counts_and_seeds():
     np.testing.assert_array_equal(c, b)
     single = gymnasium.make("pst/RustPushT-v0")
     np.testing.assert_array_equal(single.reset(seed=np.int64(3))[0], single.reset(seed=3)[0])
-    np.testing.assert_array_equal(sample_initial_poses("id", np.int64(2), np.uint64(7)), sample_initial_poses("id", 2, 7))
+    np.testing.assert_array_equal(
+        sample_initial_poses("id", np.int64(2), np.uint64(7)), sample_initial_poses("id", 2, 7)
+    )
     assert PushTExpert(np.int64(2), np.int64(5)).act(b).shape == (2, 2)
 
 

@@ -15,7 +15,6 @@ import sys
 
 import pygame
 import pytest
-
 from pst.cli import main
 from pst.data.dataset import read_dataset
 from pst.teleop import NoDisplayError, TeleopConfig, teleop

@@ -19,12 +19,11 @@ import sys
 import warnings
 
 import numpy as np
+import pst._native as native
 import pytest
+import reference_numpy as R
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-
-import pst._native as native
-import reference_numpy as R
 
 # Where libcst is installed, hypothesis' pytest plugin imports it to write a patch for a
 # failing example, and libcst's import warns (DeprecationWarning); under the suite's
@@ -35,6 +34,7 @@ with warnings.catch_warnings():
         import hypothesis.extra._patching  # noqa: F401
     except ImportError:
         pass
+
 
 @pytest.fixture(autouse=True, scope="module")
 def _ieee_subnormals():
@@ -51,8 +51,9 @@ def _ieee_subnormals():
         torch.set_flush_denormal(True)
 
 
-FAST = settings(max_examples=150, derandomize=True, database=None, deadline=None,
-                suppress_health_check=[HealthCheck.too_slow])  # fmt: skip
+FAST = settings(
+    max_examples=150, derandomize=True, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
 SLOW = settings(max_examples=5000, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 # name: (frame width F, entity width E, what the entity is)
@@ -92,7 +93,9 @@ def _quaternions(rng: np.random.Generator, shape: tuple[int, ...], kind: str) ->
     return q
 
 
-def _rows(rng: np.random.Generator, shape: tuple[int, ...], width: int, scale: float, quats: str, angles: float) -> np.ndarray:
+def _rows(
+    rng: np.random.Generator, shape: tuple[int, ...], width: int, scale: float, quats: str, angles: float
+) -> np.ndarray:
     """Rows of `width` values: positions times `scale`; SE(2) angles; SE(3) quaternions."""
     with np.errstate(over="ignore"):
         out = rng.uniform(-1.0, 1.0, shape + (width,)) * scale
@@ -195,10 +198,18 @@ def _check_frame_case(name: str, frame, entities) -> None:
         assert fr is None or en is None, f"TypeError for real input: {err}"
         return
     except ValueError as err:
-        reason = next((r for r in ("expected shape", "non-finite", "quaternion norm", "overflows") if r in str(err)), "other")
+        reason = next(
+            (r for r in ("expected shape", "non-finite", "quaternion norm", "overflows") if r in str(err)), "other"
+        )
         event(f"refused: {reason}")
         assert fr is not None and en is not None, err
-        shape_ok = fr.ndim >= 1 and fr.shape[-1] == f and en.shape[:-2] == fr.shape[:-1] and en.ndim == fr.ndim + 1 and en.shape[-1] == e
+        shape_ok = (
+            fr.ndim >= 1
+            and fr.shape[-1] == f
+            and en.shape[:-2] == fr.shape[:-1]
+            and en.ndim == fr.ndim + 1
+            and en.shape[-1] == e
+        )
         if not shape_ok:
             assert "expected shape" in str(err), err
             return
@@ -212,7 +223,7 @@ def _check_frame_case(name: str, frame, entities) -> None:
         elif "overflows float64" in message:
             assert _magnitude(fr, en) >= 1e300, err
         else:
-            raise AssertionError(f"valid input refused: {err}")
+            raise AssertionError(f"valid input refused: {err}") from err
         return
     # Accepted: the input was valid, and the output is finite and equals the reference.
     event("accepted" if out.size else "accepted (empty)")
@@ -227,7 +238,9 @@ def _check_frame_case(name: str, frame, entities) -> None:
     with np.errstate(all="ignore"):
         want = getattr(R, name)(fr.astype(WIDE), en.astype(WIDE))
     pos = 3 if f == 7 else 2  # entity positions (and vectors) have the frame's dimension
-    scale = max(1.0, float(np.max(np.abs(fr[..., :pos]), initial=0.0)), float(np.max(np.abs(en[..., :pos]), initial=0.0)))
+    scale = max(
+        1.0, float(np.max(np.abs(fr[..., :pos]), initial=0.0)), float(np.max(np.abs(en[..., :pos]), initial=0.0))
+    )
     got_p, want_p = out[..., :pos].astype(WIDE), want[..., :pos]
     if WIDE is np.float64 and not np.isfinite(want_p).all():
         return  # the float64 reference itself overflowed where the binding did not: nothing to compare
@@ -332,11 +345,22 @@ def pusht_cases(draw):
             poses = np.c_[rng.uniform(-100, 1600, (len(indices), 2)), rng.uniform(-10, 10, len(indices))]
             _inject(draw, poses)
             index_dtype = draw(st.sampled_from(["int64"] * 4 + ["int32", "float64"]))
-            calls.append(("reset", indices.astype(index_dtype), _as(poses, draw(st.sampled_from(["float64"] * 4 + ["float32"])), draw(st.sampled_from(LAYOUTS)))))
+            calls.append(
+                (
+                    "reset",
+                    indices.astype(index_dtype),
+                    _as(poses, draw(st.sampled_from(["float64"] * 4 + ["float32"])), draw(st.sampled_from(LAYOUTS))),
+                )
+            )
         else:
             actions = rng.uniform(-2000, 3000, (draw(st.sampled_from([n, n, n, n + 1, 0])), 2))
             _inject(draw, actions)
-            calls.append(("step", _as(actions, draw(st.sampled_from(["float64"] * 4 + ["int64"])), draw(st.sampled_from(LAYOUTS)))))
+            calls.append(
+                (
+                    "step",
+                    _as(actions, draw(st.sampled_from(["float64"] * 4 + ["int64"])), draw(st.sampled_from(LAYOUTS))),
+                )
+            )
     return n, draw(st.sampled_from(["absolute", "delta"])), calls
 
 

@@ -10,7 +10,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
-
 from pst.tasks import get_task  # noqa: E402
 from pst.tasks.base import Task  # noqa: E402
 from pst.tasks.pusht import DEMO_TAIL, RustPushTTask  # noqa: E402
@@ -39,7 +38,13 @@ def task() -> RustPushTTask:
 
 def test_registry_gives_the_task_with_the_papers_numbers(task):
     assert isinstance(task, RustPushTTask) and isinstance(task, Task)
-    assert (task.name, task.default_lam, task.n_demos, task.n_eval_id, task.n_eval_ood) == ("rust-pusht", 150.0, 200, 100, 400)
+    assert (task.name, task.default_lam, task.n_demos, task.n_eval_id, task.n_eval_ood) == (
+        "rust-pusht",
+        150.0,
+        200,
+        100,
+        400,
+    )
     assert task.horizon >= 300
     assert task.params()["id_radii"] == [32.0, 180.0] and task.params()["horizon"] == task.horizon
 
@@ -116,7 +121,14 @@ def test_observation_is_the_structured_world_frame_view():
 @pytest.mark.parametrize("kind", ["P", "T1", "T2"])
 def test_problem_spaces(task, kind):
     space = task.problem_space(kind, None, history=2, chunk=16)
-    assert (space.kind, space.dim, space.frame, space.action, space.history, space.chunk) == (kind, 2, "translation", "absolute", 2, 16)
+    assert (space.kind, space.dim, space.frame, space.action, space.history, space.chunk) == (
+        kind,
+        2,
+        "translation",
+        "absolute",
+        2,
+        16,
+    )
     assert space.lam == (150.0 if kind == "T2" else None)
     assert task.problem_space(kind, 90.0, 1, 1).lam == (90.0 if kind == "T2" else None)
     # The task's observations go through the space.

@@ -7,7 +7,6 @@ from collections.abc import Iterator
 import numpy as np
 import pygame
 import pytest
-
 from pst.cli import main
 from pst.data.dataset import read_dataset
 from pst.teleop import TeleopConfig, teleop, window_to_world
@@ -81,7 +80,11 @@ def test_horizon_ends_an_episode_and_starts_are_seeded(tmp_path, monkeypatch):
     # A short horizon keeps the test fast; the env and the recorder both take it from the task.
     horizon = 12
     monkeypatch.setattr(RustPushTTask, "horizon", horizon)
-    frames = [[move(150, 150)]] + [[]] * (horizon + 20) + [[key(pygame.K_k)], [move(150, 150)], [key(pygame.K_SPACE)], [key(pygame.K_k)]]
+    frames = (
+        [[move(150, 150)]]
+        + [[]] * (horizon + 20)
+        + [[key(pygame.K_k)], [move(150, 150)], [key(pygame.K_SPACE)], [key(pygame.K_k)]]
+    )
     teleop(tmp_path / "a.mcap", FAST, events=script(*frames))
     a = read_dataset(tmp_path / "a.mcap").episodes
     assert [len(e) for e in a] == [horizon, 1]

@@ -16,9 +16,29 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _train(tmp_path: Path, *args: str) -> tuple[Path, str]:
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "train.py"), "--env", "rust-pusht", "--out", str(out), "--device", "cpu",
-           "--data-dir", str(tmp_path / "data"), "--demos", "3", "--eval-id", "3", "--eval-ood", "5",
-           "--seeds", "1", "--epochs", "1", *args]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(ROOT / "train.py"),
+        "--env",
+        "rust-pusht",
+        "--out",
+        str(out),
+        "--device",
+        "cpu",
+        "--data-dir",
+        str(tmp_path / "data"),
+        "--demos",
+        "3",
+        "--eval-id",
+        "3",
+        "--eval-ood",
+        "5",
+        "--seeds",
+        "1",
+        "--epochs",
+        "1",
+        *args,
+    ]
     done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-4000:]
     return out, done.stdout

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-
 from pst.data.episode import Episode
 from pst.data.windows import make_dataset
 from pst.policies import DiffusionConfig, MLPConfig
@@ -20,7 +19,14 @@ from pst.transforms.problem_space import ProblemSpace
 
 TINY_MLP = MLPConfig(hidden_layers=2, hidden_dim=32)
 TINY_DP = DiffusionConfig(
-    n_layers=2, n_heads=2, d_model=32, chunk=4, n_action_steps=2, num_train_timesteps=5, num_inference_steps=5, warmup_steps=3
+    n_layers=2,
+    n_heads=2,
+    d_model=32,
+    chunk=4,
+    n_action_steps=2,
+    num_train_timesteps=5,
+    num_inference_steps=5,
+    warmup_steps=3,
 )
 
 
@@ -117,7 +123,18 @@ def test_checkpoint_holds_everything_and_no_temp_files(tmp_path: Path):
     space = pusht_like_space(2, 4)
     result = train(config_for(TINY_DP, epochs=2), eps, space, tmp_path, seed=0, device="auto", progress=False)
     state = load_checkpoint(result.checkpoint)
-    for key in ("model", "ema", "optimizer", "lr_scheduler", "rng", "epoch", "train_config", "normalizer", "space", "versions"):
+    for key in (
+        "model",
+        "ema",
+        "optimizer",
+        "lr_scheduler",
+        "rng",
+        "epoch",
+        "train_config",
+        "normalizer",
+        "space",
+        "versions",
+    ):
         assert key in state, key
     assert state["ema"]["updates"] == result.steps and state["epoch"] == 2
     # Cosine schedule stepped per batch: it has run all steps and decayed to 0.
@@ -134,7 +151,15 @@ def test_checkpoint_holds_everything_and_no_temp_files(tmp_path: Path):
 
 
 def test_mlp_learning_rate_stays_at_the_papers_value(tmp_path: Path):
-    result = train(config_for(TINY_MLP, epochs=2), episodes(), pusht_like_space(1, 1), tmp_path, seed=0, device="cpu", progress=False)
+    result = train(
+        config_for(TINY_MLP, epochs=2),
+        episodes(),
+        pusht_like_space(1, 1),
+        tmp_path,
+        seed=0,
+        device="cpu",
+        progress=False,
+    )
     state = load_checkpoint(result.checkpoint)
     assert state["lr_scheduler"]["_last_lr"] == [1e-3] and state["ema"] is None
     assert state["optimizer"]["param_groups"][0]["weight_decay"] == 1e-5
@@ -204,7 +229,9 @@ def test_agent_from_checkpoint_acts_batched_in_world_frame(tmp_path: Path, polic
 def test_mlp_learns_the_synthetic_expert(tmp_path: Path):
     eps = episodes(n=40, length=30)
     space = pusht_like_space(1, 1)
-    cfg = TrainConfig(policy=replace(MLPConfig(), hidden_layers=3, hidden_dim=128, dropout=0.0), epochs=150, batch_size=128)
+    cfg = TrainConfig(
+        policy=replace(MLPConfig(), hidden_layers=3, hidden_dim=128, dropout=0.0), epochs=150, batch_size=128
+    )
     result = train(cfg, eps, space, tmp_path, seed=0, device="cpu", progress=False)
     assert result.losses[-1] < 0.1 * result.losses[0]
     agent = Agent.from_checkpoint(result.checkpoint, "cpu")
@@ -220,6 +247,13 @@ def test_mlp_learns_the_synthetic_expert(tmp_path: Path):
 def test_training_restores_subnormal_floats_when_it_returns(tmp_path: Path):
     # train() flushes denormals for speed; the flag is process-wide and must not outlive it.
     tiny = np.array([1e-40], dtype=np.float32)
-    train(config_for(TINY_MLP, epochs=1), episodes(n=2), pusht_like_space(1, 1), tmp_path, seed=0, device="cpu",
-          progress=False)  # fmt: skip
+    train(
+        config_for(TINY_MLP, epochs=1),
+        episodes(n=2),
+        pusht_like_space(1, 1),
+        tmp_path,
+        seed=0,
+        device="cpu",
+        progress=False,
+    )
     assert (torch.from_numpy(tiny) * 1.0).item() != 0.0

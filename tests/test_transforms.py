@@ -14,12 +14,11 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
-import pytest
-from scipy.spatial.transform import Rotation
-
 import pst._native as native
 import pst.transforms as T
+import pytest
 import reference_numpy as R
+from scipy.spatial.transform import Rotation
 
 LEADING = [(), (5,), (2, 3), (2, 1, 4)]
 KS = [0, 1, 3]
@@ -167,7 +166,9 @@ def test_angles_and_quaternions_at_their_edges():
     np.testing.assert_array_equal(flipped[0], [1.0, 2.0, 3.0, 1.0, 0.0, 0.0, 0.0])
     assert flipped[1, 3] > 0 and flipped[1, 6] < 0
     half_turn_z = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
-    np.testing.assert_allclose(T.se3_points_to_frame(half_turn_z, np.array([[1.0, 2.0, 3.0]])), [[-1.0, -2.0, 3.0]], atol=1e-15)
+    np.testing.assert_allclose(
+        T.se3_points_to_frame(half_turn_z, np.array([[1.0, 2.0, 3.0]])), [[-1.0, -2.0, 3.0]], atol=1e-15
+    )
 
 
 def test_strided_and_reordered_input_gives_the_contiguous_result():
@@ -186,7 +187,9 @@ def test_lists_ints_and_float32_are_converted_and_inputs_left_alone():
     np.testing.assert_array_equal(T.se2_points_to_frame([1, 2, 0], [[2, 2]]), [[1.0, 0.0]])
     frame32 = np.array([0.0, 0.0, 0.5], dtype=np.float32)
     points = np.array([[1.0, 0.0]])
-    np.testing.assert_allclose(T.se2_points_to_frame(frame32, points), T.se2_points_to_frame(frame32.astype(float), points))
+    np.testing.assert_allclose(
+        T.se2_points_to_frame(frame32, points), T.se2_points_to_frame(frame32.astype(float), points)
+    )
     before = points.copy()
     out = T.se2_points_to_frame(np.zeros(3), points)
     np.testing.assert_array_equal(points, before)
@@ -303,7 +306,11 @@ def test_project_to_ball_refuses_scalars_and_non_finite_points():
 
 @pytest.mark.parametrize(
     "value, fragment",
-    [(np.zeros((2, 3), dtype=complex), "dtype complex128"), (np.array([["a", "b", "c"]]), "dtype <U1"), ("xyz", "dtype <U3")],
+    [
+        (np.zeros((2, 3), dtype=complex), "dtype complex128"),
+        (np.array([["a", "b", "c"]]), "dtype <U1"),
+        ("xyz", "dtype <U3"),
+    ],
 )
 def test_arrays_numpy_cannot_read_as_real_numbers_are_refused_by_name(value, fragment):
     with pytest.raises(TypeError, match=r"^frame: expected a float64 array, got " + fragment):

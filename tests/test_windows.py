@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from pst.data.episode import Episode
 from pst.data.windows import gather_windows, make_dataset, window_index
 from pst.transforms.observation import Observation
@@ -97,7 +96,13 @@ def test_make_dataset_transforms_whole_dataset_once():
 def test_mismatched_episodes_raise():
     a = coded_episode(0, 4)
     b = coded_episode(1, 4)
-    b = Episode(Observation(b.obs.ee, b.obs.entities[:, [0, 0]], b.obs.targets, b.obs.extras), b.actions, b.rewards, b.init, True)
+    b = Episode(
+        Observation(b.obs.ee, b.obs.entities[:, [0, 0]], b.obs.targets, b.obs.extras),
+        b.actions,
+        b.rewards,
+        b.init,
+        True,
+    )
     with pytest.raises(ValueError, match="episodes"):
         gather_windows([a, b], 1, 1)
     with pytest.raises(ValueError, match="episodes"):

@@ -61,7 +61,9 @@ def _add_collect(subparsers: argparse._SubParsersAction) -> None:
         "episode (successful or not; success is recorded) to an MCAP dataset.",
     )
     p.add_argument("--env", required=True, choices=TASK_NAMES, help="the task to collect demonstrations for")
-    p.add_argument("--demos", type=int, default=None, help="number of episodes (default: the task's, 200 for rust-pusht)")
+    p.add_argument(
+        "--demos", type=int, default=None, help="number of episodes (default: the task's, 200 for rust-pusht)"
+    )
     p.add_argument("--out", type=Path, required=True, help="the dataset file to write (.mcap); replaced atomically")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the initial states and of the expert (default: 0)")
     p.set_defaults(run=_run_collect)
@@ -98,13 +100,22 @@ def _add_teleop(subparsers: argparse._SubParsersAction) -> None:
         "it and D discards it. Q or closing the window writes the kept episodes and exits.",
     )
     p.add_argument("--env", default="rust-pusht", choices=("rust-pusht",), help="the task (default: rust-pusht)")
-    p.add_argument("--out", type=Path, required=True,
-                   help="the dataset file to write (.mcap); an existing file is kept unless --force")  # fmt: skip
-    p.add_argument("--force", action="store_true",
-                   help="replace an existing --out (a session that keeps no episode never replaces it)")  # fmt: skip
+    p.add_argument(
+        "--out",
+        type=Path,
+        required=True,
+        help="the dataset file to write (.mcap); an existing file is kept unless --force",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out (a session that keeps no episode never replaces it)",
+    )
     p.add_argument("--seed", type=_seed, default=0, help="seed of the in-distribution initial states (default: 0)")
     p.add_argument("--window", type=int, default=750, help="window side in screen pixels (default: 750)")
-    p.add_argument("--fps", type=float, default=10.0, help="control steps per second of wall time (default: 10, the env's rate)")
+    p.add_argument(
+        "--fps", type=float, default=10.0, help="control steps per second of wall time (default: 10, the env's rate)"
+    )
     p.set_defaults(run=_run_teleop)
 
 
@@ -130,9 +141,13 @@ def _add_info(subparsers: argparse._SubParsersAction) -> None:
         description="Read an MCAP dataset (checking every CRC) and print its metadata and one line per episode.",
     )
     p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
-    p.add_argument("--lam", type=_radii, default=None, metavar="λ[,λ...]",
-                   help="T2 radii to report the clipped share of demonstrated states for "
-                        "(default: the dataset task's λ)")  # fmt: skip
+    p.add_argument(
+        "--lam",
+        type=_radii,
+        default=None,
+        metavar="λ[,λ...]",
+        help="T2 radii to report the clipped share of demonstrated states for " "(default: the dataset task's λ)",
+    )
     p.set_defaults(run=_run_info)
 
 
@@ -163,8 +178,10 @@ def _run_info(args: argparse.Namespace) -> int:
     print(f"  task      {m.task}   source {m.source}   seed {m.seed}")
     print(f"  params    {m.params}")
     print(f"  pose      {layout.pose}   dt {layout.dt} s")
-    print(f"  entities  {', '.join(layout.entities) or '-'}   targets {', '.join(layout.targets) or '-'}   "
-          f"extras {', '.join(layout.extras) or '-'}")
+    print(
+        f"  entities  {', '.join(layout.entities) or '-'}   targets {', '.join(layout.targets) or '-'}   "
+        f"extras {', '.join(layout.extras) or '-'}"
+    )
     print(f"  action    {', '.join(layout.actions)}   init {', '.join(layout.init)}")
     episodes = data.episodes
     if not episodes:
@@ -172,8 +189,10 @@ def _run_info(args: argparse.Namespace) -> int:
         return 0
     lengths = np.array([len(e) for e in episodes])
     successes = np.array([e.success for e in episodes])
-    print(f"  {len(episodes)} episodes, {lengths.sum()} steps, success {successes.mean():.1%}, "
-          f"mean length {lengths.mean():.1f}")
+    print(
+        f"  {len(episodes)} episodes, {lengths.sum()} steps, success {successes.mean():.1%}, "
+        f"mean length {lengths.mean():.1f}"
+    )
     _print_locality(episodes, layout, args.lam if args.lam is not None else _task_lam(m.task))
     print(f"  {'episode':>7} {'length':>6} {'success':>7} {'final reward':>12}  init ({', '.join(layout.init)})")
     for i, e in enumerate(episodes):
@@ -223,8 +242,10 @@ def _demonstrations(args: argparse.Namespace):
     if not data.episodes:
         raise UsageError(f"dataset: {args.dataset} holds no episodes; give a dataset of demonstrations")
     if not layout.entities and not layout.targets:
-        raise UsageError(f"dataset: {args.dataset} names no entities and no targets ({data.metadata.task}): "
-                         "T2 has nothing to project")  # fmt: skip
+        raise UsageError(
+            f"dataset: {args.dataset} names no entities and no targets ({data.metadata.task}): "
+            "T2 has nothing to project"
+        )
     return data
 
 
@@ -240,12 +261,18 @@ def _add_lambda(subparsers: argparse._SubParsersAction) -> None:
         "Reads nothing but the dataset.",
     )
     p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
-    p.add_argument("--quantile", type=_quantile, default=DEFAULT_QUANTILE,
-                   help="the quantile q of each name's distances (default: %(default)s)")  # fmt: skip
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object (key `lam`: the chosen λ) and nothing else")  # fmt: skip
-    p.add_argument("--plot", type=Path, default=None, metavar="FILE",
-                   help="write the clipped share against λ as a PNG figure")  # fmt: skip
+    p.add_argument(
+        "--quantile",
+        type=_quantile,
+        default=DEFAULT_QUANTILE,
+        help="the quantile q of each name's distances (default: %(default)s)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object (key `lam`: the chosen λ) and nothing else"
+    )
+    p.add_argument(
+        "--plot", type=Path, default=None, metavar="FILE", help="write the clipped share against λ as a PNG figure"
+    )
     p.set_defaults(run=_run_lambda)
 
 
@@ -275,7 +302,8 @@ def _run_lambda(args: argparse.Namespace) -> int:
             "n_episodes": len(data.episodes),
             "max": {n: float(v) for n, v in zip(dist.names, top)},
             "task_lam": reference,
-            "clipped_at_task_lam": None if reference is None
+            "clipped_at_task_lam": None
+            if reference is None
             else {n: float(v) for n, v in zip(dist.names, dist.beyond(reference))},
             "curve": {"lam": grid.tolist(), "clipped": {n: curve[:, i].tolist() for i, n in enumerate(dist.names)}},
             "plot": None if args.plot is None else str(args.plot),
@@ -338,23 +366,51 @@ def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
         "(pst.eval.coverage).",
     )
     p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
-    p.add_argument("--spaces", type=_spaces, default=("P", "T1", "T2"), metavar="P,T1,T2",
-                   help="problem spaces to compare (default: P,T1,T2)")  # fmt: skip
-    p.add_argument("--lam", type=lam_values, default=None, metavar="λ[,λ...]",
-                   help="T2's λ values; 'auto' is `pst lambda`'s (default: the dataset task's λ)")  # fmt: skip
-    p.add_argument("--states", choices=STATES, default="expert",
-                   help="the states of each start: those the task's scripted expert visits from it, or only "
-                        "its initial state (default: %(default)s)")  # fmt: skip
-    p.add_argument("--eval-sets", type=Path, default=None, metavar="FILE",
-                   help="the evaluation starts (a run's eval_sets.npz); default: the task's ID and OOD "
-                        "sets sampled from --eval-seed, as train.py samples them")  # fmt: skip
-    p.add_argument("--eval-seed", type=_seed, default=1000,
-                   help="seed of the sampled evaluation starts (default: %(default)s)")  # fmt: skip
+    p.add_argument(
+        "--spaces",
+        type=_spaces,
+        default=("P", "T1", "T2"),
+        metavar="P,T1,T2",
+        help="problem spaces to compare (default: P,T1,T2)",
+    )
+    p.add_argument(
+        "--lam",
+        type=lam_values,
+        default=None,
+        metavar="λ[,λ...]",
+        help="T2's λ values; 'auto' is `pst lambda`'s (default: the dataset task's λ)",
+    )
+    p.add_argument(
+        "--states",
+        choices=STATES,
+        default="expert",
+        help="the states of each start: those the task's scripted expert visits from it, or only "
+        "its initial state (default: %(default)s)",
+    )
+    p.add_argument(
+        "--eval-sets",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="the evaluation starts (a run's eval_sets.npz); default: the task's ID and OOD "
+        "sets sampled from --eval-seed, as train.py samples them",
+    )
+    p.add_argument(
+        "--eval-seed", type=_seed, default=1000, help="seed of the sampled evaluation starts (default: %(default)s)"
+    )
     p.add_argument("--bins", type=int, default=5, help="equal-width OOD bins, as in binned.png (default: %(default)s)")
-    p.add_argument("--json", action="store_true",
-                   help="print one JSON object (key `uncovered`: each space's uncovered OOD share) and nothing else")  # fmt: skip
-    p.add_argument("--plot", type=Path, default=None, metavar="FILE",
-                   help="write the uncovered share per OOD bin as a PNG figure (binned.png's axes)")  # fmt: skip
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (key `uncovered`: each space's uncovered OOD share) and nothing else",
+    )
+    p.add_argument(
+        "--plot",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="write the uncovered share per OOD bin as a PNG figure (binned.png's axes)",
+    )
     p.set_defaults(run=_run_coverage)
 
 
@@ -373,8 +429,10 @@ def _run_coverage(args: argparse.Namespace) -> int:
     data = _demonstrations(args)
     m, layout = data.metadata, data.metadata.layout
     if m.task not in TASK_NAMES:
-        raise UsageError(f"dataset: {args.dataset} holds episodes of {m.task!r}, not of a task pst knows "
-                         f"({', '.join(TASK_NAMES)}); coverage needs the task's evaluation starts")  # fmt: skip
+        raise UsageError(
+            f"dataset: {args.dataset} holds episodes of {m.task!r}, not of a task pst knows "
+            f"({', '.join(TASK_NAMES)}); coverage needs the task's evaluation starts"
+        )
     task = get_task(m.task)
     if (layout.pose, layout.entities, layout.targets) != (task.layout.pose, task.layout.entities, task.layout.targets):
         raise UsageError(f"dataset: {args.dataset} has another layout than the task {task.name} has now")
@@ -396,13 +454,24 @@ def _run_coverage(args: argparse.Namespace) -> int:
         plot_coverage(report, args.plot, f"{task.name}: {len(data.episodes)} demonstrations")
     result = report.to_dict()
     if args.json:
-        print(json.dumps({"dataset": str(args.dataset), "task": task.name, "auto_lam": auto,
-                          "eval_sets": {"seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
-                          **result, "plot": None if args.plot is None else str(args.plot)}))  # fmt: skip
+        print(
+            json.dumps(
+                {
+                    "dataset": str(args.dataset),
+                    "task": task.name,
+                    "auto_lam": auto,
+                    "eval_sets": {"seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
+                    **result,
+                    "plot": None if args.plot is None else str(args.plot),
+                }
+            )
+        )
         return 0
-    print(f"{args.dataset}: {task.name}, {len(data.episodes)} demonstrations; {len(sets.id)} ID + {len(sets.ood)} OOD "
-          f"starts (seed {sets.seed}), {report.n_states} {report.states} states"
-          + (f"; auto λ = {auto:g}" if auto is not None else ""))  # fmt: skip
+    print(
+        f"{args.dataset}: {task.name}, {len(data.episodes)} demonstrations; {len(sets.id)} ID + {len(sets.ood)} OOD "
+        f"starts (seed {sets.seed}), {report.n_states} {report.states} states"
+        + (f"; auto λ = {auto:g}" if auto is not None else "")
+    )
     centres = result["bins"]["centres"][1:]
     width = max(len(c.label) for c in report.spaces) + 2
     bin_names = ", ".join(f"{c:.2f}" for c in centres)
@@ -410,18 +479,26 @@ def _run_coverage(args: argparse.Namespace) -> int:
     for c in report.spaces:
         shares = result["bins"]["uncovered"][c.label][1:]
         bins = "  ".join(f"{100 * v:>4.0f}%" if v is not None else "    -" for v in shares)
-        print(f"  {c.label:<{width}}{c.radius:>7.3f}  {100 * report.share(c, 'id'):>5.1f}%  "
-              f"{100 * report.share(c, 'ood'):>5.1f}%   {bins}   {c.inconsistency:.3f}")  # fmt: skip
-    print("  (uncovered: share of a start's states farther from every demonstrated state than the space's radius, "
-          "mean over the starts)")  # fmt: skip
+        print(
+            f"  {c.label:<{width}}{c.radius:>7.3f}  {100 * report.share(c, 'id'):>5.1f}%  "
+            f"{100 * report.share(c, 'ood'):>5.1f}%   {bins}   {c.inconsistency:.3f}"
+        )
+    print(
+        "  (uncovered: share of a start's states farther from every demonstrated state than the space's radius, "
+        "mean over the starts)"
+    )
     if args.plot is not None:
         print(f"wrote {args.plot}")
     return 0
 
 
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
-    _add_collect, _add_teleop, _add_info, _add_lambda, _add_coverage,
-)  # fmt: skip
+    _add_collect,
+    _add_teleop,
+    _add_info,
+    _add_lambda,
+    _add_coverage,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -430,8 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="pst", description="pst: problem space transformations for out-of-distribution generalisation in BC."
     )
     parser.add_argument("--version", action="version", version=f"pst {__version__}", help="print the version and exit")
-    parser.add_argument("--debug", action="store_true",
-                        help=f"show the traceback of an error instead of one line (also: {DEBUG_ENV}=1)")  # fmt: skip
+    parser.add_argument(
+        "--debug", action="store_true", help=f"show the traceback of an error instead of one line (also: {DEBUG_ENV}=1)"
+    )
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND", required=True)
     for add in SUBCOMMANDS:
         add(subparsers)
@@ -458,7 +536,9 @@ def debug_requested(flag: bool = False) -> bool:
     return flag or os.environ.get(DEBUG_ENV, "") not in ("", "0")
 
 
-def report_errors(prog: str, work: Callable[[], int], *, paths: dict[str, object] | None = None, debug: bool = False) -> int:
+def report_errors(
+    prog: str, work: Callable[[], int], *, paths: dict[str, object] | None = None, debug: bool = False
+) -> int:
     """Run `work` and return its exit status; an error becomes one line on stderr.
 
     `paths` maps argument names (`--out`, `dataset`) to the paths they hold, so that an
@@ -504,6 +584,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     (0, 2 for a usage error, 1 for a failure; see `report_errors`)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    paths = {name: getattr(args, name.lstrip("-").replace("-", "_"), None)
-             for name in ("--out", "dataset", "--plot", "--eval-sets")}  # fmt: skip
+    paths = {
+        name: getattr(args, name.lstrip("-").replace("-", "_"), None)
+        for name in ("--out", "dataset", "--plot", "--eval-sets")
+    }
     return report_errors("pst", lambda: args.run(args), paths=paths, debug=debug_requested(args.debug))

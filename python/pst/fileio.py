@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 import os
 import secrets
+from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any, Callable
+from typing import IO, Any
 
 
 def write_atomic(
@@ -36,14 +37,23 @@ def write_atomic(
         os.replace(tmp, path)
     except BaseException as err:
         tmp.unlink(missing_ok=True)
-        if isinstance(err, OSError) and err.filename in (str(tmp), str(path.parent), str(path)) and err.errno is not None:
+        if (
+            isinstance(err, OSError)
+            and err.filename in (str(tmp), str(path.parent), str(path))
+            and err.errno is not None
+        ):
             raise type(err)(err.errno, err.strerror, str(path)) from err
         raise
     return path
 
 
-def read_json(path: str | os.PathLike, what: str = "JSON file", *, expect: type | None = None,
-              hint: str = "delete it to start afresh") -> Any:  # fmt: skip
+def read_json(
+    path: str | os.PathLike,
+    what: str = "JSON file",
+    *,
+    expect: type | None = None,
+    hint: str = "delete it to start afresh",
+) -> Any:
     """The JSON document at `path` (of type `expect`, if given). A file that is not one raises
     ValueError naming it, saying what it is (`what`) and what to do (`hint`)."""
     path = Path(path)
@@ -52,7 +62,9 @@ def read_json(path: str | os.PathLike, what: str = "JSON file", *, expect: type 
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise ValueError(f"{path}: damaged {what}, not valid JSON ({err}); {hint}") from None
     if expect is not None and not isinstance(payload, expect):
-        raise ValueError(f"{path}: damaged {what}, a JSON {type(payload).__name__} where a {expect.__name__} belongs; {hint}")
+        raise ValueError(
+            f"{path}: damaged {what}, a JSON {type(payload).__name__} where a {expect.__name__} belongs; {hint}"
+        )
     return payload
 
 

@@ -26,10 +26,10 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from pst.fileio import read_json, write_json_atomic
 from pst.eval.report import episode_records, summary, write_report
 from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
+from pst.fileio import read_json, write_json_atomic
 from pst.tasks.base import Task
 from pst.train.config import TrainConfig, paper_config
 
@@ -298,7 +298,9 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
         try:
             episodes = load_demos(task, cfg.demos, cfg.demo_seed, path)
         except DatasetError as err:
-            raise DatasetError(f"{err}; it is a cached dataset: delete it to collect the demonstrations again") from None
+            raise DatasetError(
+                f"{err}; it is a cached dataset: delete it to collect the demonstrations again"
+            ) from None
         log(f"collect: reusing {len(episodes)} demonstrations from {path}")
         return episodes
     log(f"collect: {cfg.demos} expert demonstrations (seed {cfg.demo_seed}) -> {path}")
@@ -361,7 +363,7 @@ class TrainJob:
 
     tag: str
     seed: int
-    space: "ProblemSpace"
+    space: ProblemSpace
     out_dir: Path
 
 
@@ -382,8 +384,9 @@ def _train_in_worker(train_cfg: TrainConfig, episodes: list, job: TrainJob, devi
     def report(done: int, loss: float) -> None:
         _progress_queue.put((job.tag, job.seed, done))
 
-    return train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=False,
-                 on_epoch_end=report).checkpoint  # fmt: skip
+    return train(
+        train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=False, on_epoch_end=report
+    ).checkpoint
 
 
 def _finished(out_dir: Path) -> bool:
@@ -431,8 +434,13 @@ def train_all(
     # A training finished before this call reports no epochs; count it as done from the start.
     seen = {(job.tag, job.seed): train_cfg.epochs if _finished(job.out_dir) else 0 for job in jobs}
     log(f"train: {len(jobs)} {train_cfg.policy.type} trainings, {workers} at once ({threads} torch thread(s) each)")
-    bar = tqdm(total=len(jobs) * train_cfg.epochs, initial=sum(seen.values()), desc=f"train x{workers}", unit="epoch",
-               dynamic_ncols=True)  # fmt: skip
+    bar = tqdm(
+        total=len(jobs) * train_cfg.epochs,
+        initial=sum(seen.values()),
+        desc=f"train x{workers}",
+        unit="epoch",
+        dynamic_ncols=True,
+    )
 
     def drain() -> None:
         while True:
@@ -498,7 +506,12 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
     t0 = time.perf_counter()
     todo = [j for j in jobs if not eval_path(j[3], j[2]).exists()]
     trainings = [
-        TrainJob(tag, seed, task.problem_space(kind, lam, cfg.train.policy.history, cfg.train.policy.chunk), train_dir(tag, seed))
+        TrainJob(
+            tag,
+            seed,
+            task.problem_space(kind, lam, cfg.train.policy.history, cfg.train.policy.chunk),
+            train_dir(tag, seed),
+        )
         for kind, lam, seed, tag in todo
     ]
     workers = 1 if resolve_device(cfg.device).type == "cuda" else cfg.workers
@@ -555,7 +568,8 @@ def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
         lines.append(f"{r['label']:<{width}}{len(r['seeds']):>6}  {cells[0]:>18}  {cells[1]:>18}  {succ:>12.2f}")
     choice = results.get("lam_choice")
     if choice:
-        lines.append(f"T2's λ = {choice['lam']:g} from the demonstrations (--lam auto); "
-                     f"the task's λ: {choice['task_lam']:g}")  # fmt: skip
+        lines.append(
+            f"T2's λ = {choice['lam']:g} from the demonstrations (--lam auto); " f"the task's λ: {choice['task_lam']:g}"
+        )
     lines.append(f"report: {Path(run_dir) / 'report.md'}")
     return "\n".join(lines)

@@ -112,7 +112,7 @@ def window_to_world(pos: tuple[float, float], window: int, world_size: float) ->
 
 def teleop(
     out: str | os.PathLike[str],
-    config: TeleopConfig = TeleopConfig(),
+    config: TeleopConfig | None = None,
     *,
     events: EventSource | None = None,
     force: bool = False,
@@ -132,6 +132,7 @@ def teleop(
     from pst.envs.pusht import WORLD_SIZE
     from pst.tasks import get_task
 
+    config = config or TeleopConfig()
     out = Path(out)
     if out.exists() and not force:
         raise FileExistsError(errno.EEXIST, "already exists; pass --force (force=True) to replace it", str(out))
@@ -225,7 +226,9 @@ def _open_display(live: bool) -> None:
         )
 
 
-def _draw(screen, font, frame: np.ndarray, phase: str, steps: int, kept: int, finished: int, recorder: _Recorder) -> None:
+def _draw(
+    screen, font, frame: np.ndarray, phase: str, steps: int, kept: int, finished: int, recorder: _Recorder
+) -> None:
     # Frames are (H, W, 3) rows-first; pygame surfaces are columns-first.
     surface = pygame.surfarray.make_surface(np.ascontiguousarray(frame.swapaxes(0, 1)))
     screen.blit(pygame.transform.smoothscale(surface, screen.get_size()), (0, 0))

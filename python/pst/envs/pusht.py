@@ -278,9 +278,7 @@ class RustPushTVec(VectorEnv):
         if poses is not None:
             chosen = poses[indices]
         else:
-            chosen = np.concatenate(
-                [sample_initial_poses(split, 1, int(rngs[i].integers(2**63))) for i in indices]
-            )
+            chosen = np.concatenate([sample_initial_poses(split, 1, int(rngs[i].integers(2**63))) for i in indices])
         self._batch.reset(indices.astype(np.int64), np.ascontiguousarray(chosen))
         self._t[indices] = 0
         self._needs_reset[indices] = False

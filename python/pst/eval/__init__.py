@@ -7,7 +7,23 @@ from pst.eval.rollout import Policy, RolloutResult, rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets, make_eval_sets
 
 __all__ = [
-    "EPISODE_KEYS", "EvalSets", "Grid", "Policy", "RolloutResult", "SeedStats", "across_seeds", "assign_bins",
-    "bin_centres", "binned_stats", "episode_records", "interpolate_grid", "load_or_make_eval_sets",
-    "make_eval_sets", "ood_bin_edges", "plot_heatmaps", "rollout", "summary", "write_report",
-]  # fmt: skip
+    "EPISODE_KEYS",
+    "EvalSets",
+    "Grid",
+    "Policy",
+    "RolloutResult",
+    "SeedStats",
+    "across_seeds",
+    "assign_bins",
+    "bin_centres",
+    "binned_stats",
+    "episode_records",
+    "interpolate_grid",
+    "load_or_make_eval_sets",
+    "make_eval_sets",
+    "ood_bin_edges",
+    "plot_heatmaps",
+    "rollout",
+    "summary",
+    "write_report",
+]

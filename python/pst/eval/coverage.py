@@ -34,9 +34,10 @@ recoverable in this space); 1: neighbours are no more alike in their actions tha
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Sequence
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -80,7 +81,7 @@ class EvalStates:
     kind: States
 
 
-def evaluation_states(task: "Task", sets: "EvalSets", kind: States = "initial", seed: int = 0) -> EvalStates:
+def evaluation_states(task: Task, sets: EvalSets, kind: States = "initial", seed: int = 0) -> EvalStates:
     """The states to measure for every start of `sets`: the env's initial observation
     (`initial`), or each observation of the task's expert from that start (`expert`, seeded
     with `seed`)."""
@@ -131,8 +132,8 @@ def standardiser(x: np.ndarray):
 
 
 def space_coverage(
-    episodes: "Sequence[Episode]",
-    space: "ProblemSpace",
+    episodes: Sequence[Episode],
+    space: ProblemSpace,
     states: EvalStates,
     n_starts: int,
     label: str,
@@ -148,11 +149,14 @@ def space_coverage(
     from pst.data.windows import make_dataset
 
     if (space.history, space.chunk) != (1, 1):
-        raise ValueError(f"space: coverage compares single states; expected history = chunk = 1, "
-                         f"got {space.history}, {space.chunk}")  # fmt: skip
+        raise ValueError(
+            f"space: coverage compares single states; expected history = chunk = 1, "
+            f"got {space.history}, {space.chunk}"
+        )
     if len(episodes) < FOLDS:
-        raise ValueError(f"episodes: need at least {FOLDS} demonstrations to calibrate the coverage radius, "
-                         f"got {len(episodes)}")  # fmt: skip
+        raise ValueError(
+            f"episodes: need at least {FOLDS} demonstrations to calibrate the coverage radius, " f"got {len(episodes)}"
+        )
     data = make_dataset(episodes, space)
     if actions.shape[0] != len(data.x):
         raise ValueError(f"actions: expected one row per demonstrated step ({len(data.x)}), got {actions.shape[0]}")
@@ -237,16 +241,20 @@ class CoverageReport:
             "n_states": self.n_states,
             "n_id": int((self.splits == "id").sum()),
             "n_ood": int((self.splits == "ood").sum()),
-            "method": {"folds": FOLDS, "radius_quantile": RADIUS_QUANTILE, "neighbours": NEIGHBOURS,
-                       "normalisation": "standard"},  # fmt: skip
+            "method": {
+                "folds": FOLDS,
+                "radius_quantile": RADIUS_QUANTILE,
+                "neighbours": NEIGHBOURS,
+                "normalisation": "standard",
+            },
         }
 
 
 def coverage(
-    task: "Task",
-    episodes: "Sequence[Episode]",
+    task: Task,
+    episodes: Sequence[Episode],
     variants: Sequence[tuple[str, float | None]],
-    sets: "EvalSets",
+    sets: EvalSets,
     *,
     states: States = "initial",
     n_ood_bins: int = 5,
@@ -267,8 +275,9 @@ def coverage(
     y = y.reshape(len(y), -1)
     actions = standardiser(y)(y)
     out = [
-        space_coverage(episodes, task.problem_space(space, lam, 1, 1), measured, n, space_label(space, lam, lams),
-                       actions)  # fmt: skip
+        space_coverage(
+            episodes, task.problem_space(space, lam, 1, 1), measured, n, space_label(space, lam, lams), actions
+        )
         for space, lam in variants
     ]
     d = np.asarray(task.ood_distance(sets.inits), dtype=np.float64)

@@ -112,4 +112,3 @@ def plot_heatmaps(
     fig.colorbar(image, ax=axes[0].tolist(), label=colorbar_label, shrink=0.9)
     fig.suptitle(title)
     return save_figure(fig, path)
-

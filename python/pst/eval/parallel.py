@@ -119,9 +119,12 @@ class ProcessBatchEnv:
             try:
                 status, payload = conn.recv()
             except EOFError:
-                status, payload = "error", (
-                    "the worker died without a message (workers are spawned: a script that makes a "
-                    "ProcessBatchEnv must guard its top level with `if __name__ == '__main__':`)"
+                status, payload = (
+                    "error",
+                    (
+                        "the worker died without a message (workers are spawned: a script that makes a "
+                        "ProcessBatchEnv must guard its top level with `if __name__ == '__main__':`)"
+                    ),
                 )
             (out if status == "ok" else errors).append(payload)
         if errors:
@@ -170,7 +173,7 @@ class ProcessBatchEnv:
             sys.modules["torch"].set_num_threads(self._torch_threads)
             self._torch_threads = None
 
-    def __enter__(self) -> "ProcessBatchEnv":
+    def __enter__(self) -> ProcessBatchEnv:
         return self
 
     def __exit__(self, *exc) -> None:

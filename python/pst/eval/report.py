@@ -8,20 +8,31 @@ from typing import Any
 
 import numpy as np
 
-from pst.fileio import save_figure, write_text_atomic
 from pst.eval.binning import across_seeds, assign_bins, bin_centres, binned_stats, ood_bin_edges
 from pst.eval.heatmap import mean_per_start, plot_heatmaps
 from pst.eval.rollout import RolloutResult
 from pst.eval.sets import EvalSets
+from pst.fileio import save_figure, write_text_atomic
 from pst.tasks.base import Task
 
 SPACE_COLOURS = {"P": "tab:blue", "T1": "tab:orange", "T2": "tab:green"}
 """The paper's colours: baseline blue, T1 orange, T2 green."""
 
 EPISODE_KEYS = (
-    "space", "lam", "policy", "seed", "split", "start", "init", "ood_distance",
-    "final_reward", "final_distance", "initial_distance", "success", "progress",
-)  # fmt: skip
+    "space",
+    "lam",
+    "policy",
+    "seed",
+    "split",
+    "start",
+    "init",
+    "ood_distance",
+    "final_reward",
+    "final_distance",
+    "initial_distance",
+    "success",
+    "progress",
+)
 """The keys of every record in results.json's `episodes`."""
 
 METRICS = ("final_reward", "success", "progress")
@@ -237,12 +248,16 @@ def lambda_paragraph(choice: dict[str, Any]) -> str:
     def shares(clipped: dict[str, float]) -> str:
         return ", ".join(f"{name} in {100 * v:.1f}%" for name, v in clipped.items())
 
-    text = (f"**λ.** T2's λ = {choice['lam']:g} was chosen from the demonstrations alone (`--lam auto`): "
-            f"{choice['rule']}. It clips {shares(choice['clipped'])} of the demonstrated steps.")  # fmt: skip
+    text = (
+        f"**λ.** T2's λ = {choice['lam']:g} was chosen from the demonstrations alone (`--lam auto`): "
+        f"{choice['rule']}. It clips {shares(choice['clipped'])} of the demonstrated steps."
+    )
     if choice["task_lam"] == choice["lam"]:
         return text + " It is the task's own λ."
-    return text + (f" The task's own λ (the paper's) is {choice['task_lam']:g}, which clips "
-                   f"{shares(choice['clipped_at_task_lam'])}.")  # fmt: skip
+    return text + (
+        f" The task's own λ (the paper's) is {choice['task_lam']:g}, which clips "
+        f"{shares(choice['clipped_at_task_lam'])}."
+    )
 
 
 def render_report(results: dict[str, Any], figures: dict[str, str]) -> str:

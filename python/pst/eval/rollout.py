@@ -86,9 +86,7 @@ def rollout(policy: Policy, env: BatchEnv, horizon: int, *, progress: bool = Fal
         chunk = np.asarray(policy.act(Observation.stack(list(past), axis=1)))
         seconds["policy"] += time.perf_counter() - t0
         if chunk.ndim != 3 or chunk.shape[0] != n or chunk.shape[1] < t_exec:
-            raise ValueError(
-                f"policy: act must return actions of shape (B={n}, T>={t_exec}, D_a), got {chunk.shape}"
-            )
+            raise ValueError(f"policy: act must return actions of shape (B={n}, T>={t_exec}, D_a), got {chunk.shape}")
         for action in chunk[:, : min(t_exec, horizon - step)].transpose(1, 0, 2):
             t0 = time.perf_counter()
             obs, reward, info = env.step(action)

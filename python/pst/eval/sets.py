@@ -54,7 +54,7 @@ class EvalSets:
         return write_atomic(path, write)
 
     @staticmethod
-    def load(path: str | os.PathLike) -> "EvalSets":
+    def load(path: str | os.PathLike) -> EvalSets:
         """Read sets written by `save`; a file that is not one raises ValueError naming it."""
         try:
             with np.load(path, allow_pickle=False) as z:

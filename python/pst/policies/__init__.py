@@ -13,7 +13,7 @@ from pst.policies.config import (
 )
 from pst.policies.diffusion import DiffusionPolicy
 from pst.policies.mlp import MLPPolicy
-from pst.policies.normalizer import NormMode, Normalizer
+from pst.policies.normalizer import Normalizer, NormMode
 
 _POLICIES: dict[type, type[Policy]] = {MLPConfig: MLPPolicy, DiffusionConfig: DiffusionPolicy}
 
@@ -21,7 +21,9 @@ _POLICIES: dict[type, type[Policy]] = {MLPConfig: MLPPolicy, DiffusionConfig: Di
 def make_policy(config: PolicyConfig, d_in: int, d_out: int) -> Policy:
     """The policy that `config` describes, for `D_in` input and `D_out` action features."""
     if type(config) not in _POLICIES:
-        raise ValueError(f"config: expected one of {', '.join(c.__name__ for c in _POLICIES)}, got {type(config).__name__}")
+        raise ValueError(
+            f"config: expected one of {', '.join(c.__name__ for c in _POLICIES)}, got {type(config).__name__}"
+        )
     return _POLICIES[type(config)](config, d_in, d_out)
 
 

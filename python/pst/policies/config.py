@@ -9,14 +9,14 @@ overrides what differs (Meta-World: horizon 10, attention dropout 0.3).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Literal, Union
+from typing import Literal
 
 from pst.policies.normalizer import NormMode
 
 LRSchedule = Literal["constant", "cosine"]
 
 
-def _check_common(cfg: "MLPConfig | DiffusionConfig") -> None:
+def _check_common(cfg: MLPConfig | DiffusionConfig) -> None:
     if cfg.history < 1:
         raise ValueError(f"history: expected >= 1, got {cfg.history}")
     if cfg.chunk < 1:
@@ -145,7 +145,7 @@ class DiffusionConfig:
             )
 
 
-PolicyConfig = Union[MLPConfig, DiffusionConfig]
+PolicyConfig = MLPConfig | DiffusionConfig
 
 _CONFIGS: dict[str, type] = {"mlp": MLPConfig, "diffusion": DiffusionConfig}
 

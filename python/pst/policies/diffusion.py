@@ -47,7 +47,9 @@ class DiffusionPolicy(Policy):
         )
         self.noise_scheduler = DDPMScheduler(variance_type="fixed_small", **sched)
         self.sampler = (
-            self.noise_scheduler if config.sampler == "ddpm" else DDIMScheduler(set_alpha_to_one=True, steps_offset=0, **sched)
+            self.noise_scheduler
+            if config.sampler == "ddpm"
+            else DDIMScheduler(set_alpha_to_one=True, steps_offset=0, **sched)
         )
 
     def _cond(self, x: torch.Tensor) -> torch.Tensor:

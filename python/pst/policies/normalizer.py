@@ -37,12 +37,14 @@ class Normalizer(nn.Module):
     def __init__(self, scale: torch.Tensor, offset: torch.Tensor):
         super().__init__()
         if scale.ndim != 1 or scale.shape != offset.shape:
-            raise ValueError(f"scale, offset: expected two (D,) tensors, got {tuple(scale.shape)} and {tuple(offset.shape)}")
+            raise ValueError(
+                f"scale, offset: expected two (D,) tensors, got {tuple(scale.shape)} and {tuple(offset.shape)}"
+            )
         self.register_buffer("scale", scale.to(torch.float32).clone())
         self.register_buffer("offset", offset.to(torch.float32).clone())
 
     @classmethod
-    def fit(cls, data: np.ndarray, mode: NormMode) -> "Normalizer":
+    def fit(cls, data: np.ndarray, mode: NormMode) -> Normalizer:
         """Statistics per feature of `data (..., D)`, pooled over every leading axis
         (samples, and the chunk axis of action targets). Computed in float64."""
         data = np.asarray(data, dtype=np.float64)
@@ -68,7 +70,7 @@ class Normalizer(nn.Module):
         return cls(torch.from_numpy(scale), torch.from_numpy(offset))
 
     @classmethod
-    def from_state_dict(cls, state: dict[str, torch.Tensor]) -> "Normalizer":
+    def from_state_dict(cls, state: dict[str, torch.Tensor]) -> Normalizer:
         """Rebuild a normaliser saved with `state_dict()`."""
         return cls(state["scale"], state["offset"])
 

@@ -147,7 +147,9 @@ class TransformerForDiffusion(nn.Module):
         self.layers = nn.ModuleList(DecoderLayer(d_model, n_heads, attn_dropout) for _ in range(n_layers))
         if causal_attn:
             k, s = torch.meshgrid(torch.arange(horizon), torch.arange(t_cond), indexing="ij")
-            self.register_buffer("self_mask", torch.tril(torch.ones(horizon, horizon, dtype=torch.bool)), persistent=False)
+            self.register_buffer(
+                "self_mask", torch.tril(torch.ones(horizon, horizon, dtype=torch.bool)), persistent=False
+            )
             self.register_buffer("memory_mask", k >= s - 1, persistent=False)
         else:
             self.self_mask = None
@@ -182,7 +184,9 @@ class TransformerForDiffusion(nn.Module):
 
 def _feed_forward(d_model: int, dropout: float) -> nn.Sequential:
     """The 4x GELU feed-forward of a layer, with dropout after the activation (torch's layers)."""
-    return nn.Sequential(nn.Linear(d_model, 4 * d_model), nn.GELU(), nn.Dropout(dropout), nn.Linear(4 * d_model, d_model))
+    return nn.Sequential(
+        nn.Linear(d_model, 4 * d_model), nn.GELU(), nn.Dropout(dropout), nn.Linear(4 * d_model, d_model)
+    )
 
 
 def _init_weights(module: nn.Module) -> None:

@@ -46,7 +46,7 @@ class Task(abc.ABC):
     n_demos: int
     n_eval_id: int
     n_eval_ood: int
-    layout: "Layout"
+    layout: Layout
     """What each number of the task's episodes means (names, pose group, control period);
     recorded in its datasets."""
 
@@ -61,7 +61,7 @@ class Task(abc.ABC):
         }
 
     @abc.abstractmethod
-    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> "ProblemSpace":
+    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> ProblemSpace:
         """The problem space `kind` (`P`, `T1`, `T2`) of this task for `T_X = history`, `T_A = chunk`."""
 
     @abc.abstractmethod
@@ -77,18 +77,18 @@ class Task(abc.ABC):
         """`(n, 2)` object position in the plane the heat maps show."""
 
     @abc.abstractmethod
-    def draw_id_region(self, ax: "Axes") -> None:
+    def draw_id_region(self, ax: Axes) -> None:
         """Outline the ID region on a heat-map axis (red, as in the paper)."""
 
     @abc.abstractmethod
-    def collect_demos(self, n: int, seed: int) -> "list[Episode]":
+    def collect_demos(self, n: int, seed: int) -> list[Episode]:
         """`n` scripted-expert demonstrations from seeded ID starts."""
 
     @abc.abstractmethod
     def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
         """An env that runs one episode per row of `inits`."""
 
-    def expert_episodes(self, inits: np.ndarray, seed: int) -> "list[Episode]":
+    def expert_episodes(self, inits: np.ndarray, seed: int) -> list[Episode]:
         """The scripted expert's episodes from the starts `inits (n, D_init)`, one per row (what
         `collect_demos` records from ID starts; `pst coverage --states expert` runs it from the
         evaluation starts). A task whose expert cannot start from given states raises

@@ -76,7 +76,7 @@ class _MetaWorldTask(Task):
             "action": "delta",
         }
 
-    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> "ProblemSpace":
+    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> ProblemSpace:
         """P, T1 or T2 in SE(3) with delta-position actions (the env's units: 1 moves the hand's
         target 1 cm) and rot6d orientation features (continuous over the tool's yaw); `lam`
         (m) is used by T2 only, `default_lam` when None."""
@@ -134,7 +134,7 @@ class _MetaWorldTask(Task):
         """`(n, 2)` the object's start `x, y` in metres."""
         return self._check_inits(inits)[:, :2].copy()
 
-    def draw_id_region(self, ax: "Axes") -> None:
+    def draw_id_region(self, ax: Axes) -> None:
         """The ID rectangle in red."""
         from matplotlib.patches import Rectangle
 

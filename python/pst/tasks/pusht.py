@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pst.data.dataset import Layout
-from pst.envs import pusht as _pusht
 from pst.data.episode import Episode
+from pst.envs import pusht as _pusht
 from pst.tasks.base import BatchEnv, Split, Task
 from pst.transforms.observation import Observation
 
@@ -101,7 +101,7 @@ class RustPushTTask(Task):
             "demo_tail": DEMO_TAIL,
         }
 
-    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> "ProblemSpace":
+    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> ProblemSpace:
         """P, T1 or T2 in SE(2) with the `translation` frame (the agent is a point mass) and
         absolute position actions. `lam` (px) is used by T2 only, `default_lam` when None."""
         from pst.transforms.problem_space import ProblemSpace
@@ -141,7 +141,7 @@ class RustPushTTask(Task):
         """`(n, 2)` the keypoint's position, px."""
         return _check_inits(inits)[:, :2].copy()
 
-    def draw_id_region(self, ax: "Axes") -> None:
+    def draw_id_region(self, ax: Axes) -> None:
         """The ID torus: red circles of radius 32 and 180 px around the target."""
         from matplotlib.patches import Circle
 
@@ -226,11 +226,15 @@ class _PushTBatchEnv:
 
     def step(self, actions: np.ndarray) -> tuple[Observation, np.ndarray, dict[str, np.ndarray]]:
         obs, reward, _, _, info = self._env.step(actions)
-        return observation(obs), np.asarray(reward, dtype=np.float64), {
-            "distance": np.asarray(info["distance"], dtype=np.float64),
-            "is_success": np.asarray(info["is_success"], dtype=bool),
-            "initial_distance": np.asarray(info["initial_distance"], dtype=np.float64),
-        }
+        return (
+            observation(obs),
+            np.asarray(reward, dtype=np.float64),
+            {
+                "distance": np.asarray(info["distance"], dtype=np.float64),
+                "is_success": np.asarray(info["is_success"], dtype=bool),
+                "initial_distance": np.asarray(info["initial_distance"], dtype=np.float64),
+            },
+        )
 
     def close(self) -> None:
         self._env.close()

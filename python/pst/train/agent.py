@@ -67,7 +67,7 @@ class Agent:
         precision: str | None = None,
         num_inference_steps: int | None = None,
         sampler: str | None = None,
-    ) -> "Agent":
+    ) -> Agent:
         """The agent of a training checkpoint (`last.pt`).
 
         Args:
@@ -111,7 +111,9 @@ class Agent:
         """World-frame actions `(B, n_action_steps, D_a)` (float64) for `obs_history`, an
         `Observation` with leading shape `(B, T_X)` (the last step the current one)."""
         if obs_history.ee.ndim < 2 or obs_history.ee.shape[1] != self.history:
-            raise ValueError(f"obs_history: expected leading shape (B, T_X={self.history}), got ee {obs_history.ee.shape}")
+            raise ValueError(
+                f"obs_history: expected leading shape (B, T_X={self.history}), got ee {obs_history.ee.shape}"
+            )
         x = torch.from_numpy(np.asarray(self.space.transform_obs(obs_history), dtype=np.float32)).to(self.device)
         with torch.no_grad():
             with autocast(self.device, self.precision):

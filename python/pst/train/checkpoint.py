@@ -52,9 +52,23 @@ CHECKPOINT_FORMAT = 2
 PREVIOUS_NAME = "prev.pt"
 """The previous checkpoint of a run directory, kept next to `last.pt` as a fallback."""
 REQUIRED_KEYS = (
-    "format", "train_config", "space", "dims", "feature_names", "normalizer", "model", "ema",
-    "optimizer", "lr_scheduler", "rng", "epoch", "losses", "seed", "dataset_sha256", "versions",
-)  # fmt: skip
+    "format",
+    "train_config",
+    "space",
+    "dims",
+    "feature_names",
+    "normalizer",
+    "model",
+    "ema",
+    "optimizer",
+    "lr_scheduler",
+    "rng",
+    "epoch",
+    "losses",
+    "seed",
+    "dataset_sha256",
+    "versions",
+)
 
 log = logging.getLogger("pst.train")
 
@@ -112,7 +126,9 @@ def _feed(h: Any, obj: Any) -> None:
         tag(b"O", f"{type(obj).__module__}.{type(obj).__qualname__}:{obj!r}".encode())
 
 
-def save_checkpoint(state: dict[str, Any], path: str | os.PathLike, *, previous: str | os.PathLike | None = None) -> None:
+def save_checkpoint(
+    state: dict[str, Any], path: str | os.PathLike, *, previous: str | os.PathLike | None = None
+) -> None:
     """`torch.save` `state` with its `sha256` digest to `path`, atomically.
 
     With `previous`, an existing `path` is renamed to `previous` once the new file is complete
@@ -161,11 +177,15 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
         return state
     stored = state.pop("sha256")
     if stored != state_digest(state):
-        raise CheckpointError(f"{path}: damaged (its contents do not match the SHA-256 stored when it was saved); {hint}")
+        raise CheckpointError(
+            f"{path}: damaged (its contents do not match the SHA-256 stored when it was saved); {hint}"
+        )
     return state
 
 
-def load_resumable(path: str | os.PathLike, previous: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict[str, Any] | None:
+def load_resumable(
+    path: str | os.PathLike, previous: str | os.PathLike, map_location: str | torch.device = "cpu"
+) -> dict[str, Any] | None:
     """The newest intact checkpoint of a run directory: `path` (`last.pt`), else `previous`
     (`prev.pt`); None when there is none, and the run must start from scratch.
 
@@ -190,7 +210,9 @@ def load_resumable(path: str | os.PathLike, previous: str | os.PathLike, map_loc
         if candidate != path:
             with open(candidate, "rb") as src:
                 write_atomic(path, lambda f: shutil.copyfileobj(src, f))
-            log.warning("%s: resuming from the previous checkpoint %s (epoch %d)", path.parent, candidate.name, state["epoch"])
+            log.warning(
+                "%s: resuming from the previous checkpoint %s (epoch %d)", path.parent, candidate.name, state["epoch"]
+            )
         return state
     if damaged:
         log.warning("%s: no intact checkpoint left; training this run again from scratch", path.parent)

@@ -42,7 +42,7 @@ class TrainConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "TrainConfig":
+    def from_dict(cls, d: dict) -> TrainConfig:
         fields = dict(d)
         fields["policy"] = config_from_dict(fields["policy"])
         return cls(**fields)
@@ -51,7 +51,11 @@ class TrainConfig:
 # The appendix tables of the paper, per task: (batch, epochs) of the MLP; (horizon, epochs,
 # attention dropout) of the Diffusion Policy. Every other value is the policy config's default.
 _MLP_PAPER = {"rust-pusht": (1024, 1200), "metaworld-pickplace": (512, 600), "metaworld-assembly": (512, 600)}
-_DP_PAPER = {"rust-pusht": (16, 5010, 0.01), "metaworld-pickplace": (10, 5010, 0.3), "metaworld-assembly": (10, 1800, 0.3)}
+_DP_PAPER = {
+    "rust-pusht": (16, 5010, 0.01),
+    "metaworld-pickplace": (10, 5010, 0.3),
+    "metaworld-assembly": (10, 1800, 0.3),
+}
 
 
 def paper_config(policy: PolicyType, env: str) -> TrainConfig:

@@ -20,9 +20,10 @@ import hashlib
 import math
 import random
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -92,7 +93,7 @@ def dataset_fingerprint(data: WindowDataset) -> str:
 def train(
     config: TrainConfig,
     episodes: Sequence[Episode],
-    space: "ProblemSpace",
+    space: ProblemSpace,
     out_dir: str | Path,
     *,
     seed: int,
@@ -111,8 +112,9 @@ def train(
     """
     torch.set_flush_denormal(True)
     try:
-        return _train(config, episodes, space, out_dir, seed=seed, device=device, progress=progress,
-                      on_epoch_end=on_epoch_end)  # fmt: skip
+        return _train(
+            config, episodes, space, out_dir, seed=seed, device=device, progress=progress, on_epoch_end=on_epoch_end
+        )
     finally:
         torch.set_flush_denormal(False)
 
@@ -120,7 +122,7 @@ def train(
 def _train(
     config: TrainConfig,
     episodes: Sequence[Episode],
-    space: "ProblemSpace",
+    space: ProblemSpace,
     out_dir: str | Path,
     *,
     seed: int,
@@ -193,9 +195,7 @@ def _train(
     if state is not None:
         for key, value in identity.items():
             if state[key] != value:
-                raise ValueError(
-                    f"out_dir: {ckpt_path} belongs to another run (its {key} differs); use a new out_dir"
-                )
+                raise ValueError(f"out_dir: {ckpt_path} belongs to another run (its {key} differs); use a new out_dir")
         policy.load_state_dict(state["model"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["lr_scheduler"])
@@ -322,7 +322,13 @@ def _set_rng(state: dict, shuffle: torch.Generator) -> None:
     random.setstate(state["python"])
     np_state = state["numpy"]
     np.random.set_state(
-        ("MT19937", np_state["keys"].numpy().astype(np.uint32), np_state["pos"], np_state["has_gauss"], np_state["cached_gaussian"])
+        (
+            "MT19937",
+            np_state["keys"].numpy().astype(np.uint32),
+            np_state["pos"],
+            np_state["has_gauss"],
+            np_state["cached_gaussian"],
+        )
     )
     torch.set_rng_state(state["torch"].cpu())
     if state["cuda"] and torch.cuda.is_available():

@@ -64,8 +64,9 @@ def ee_distances(obs: Observation, entity_names: tuple[str, ...], target_names: 
     return EEDistances(tuple(entity_names) + tuple(target_names), dist.reshape(math.prod(dist.shape[:-1]), k + f))
 
 
-def episode_distances(episodes: "Sequence[Episode]", entity_names: tuple[str, ...],
-                      target_names: tuple[str, ...]) -> EEDistances:  # fmt: skip
+def episode_distances(
+    episodes: Sequence[Episode], entity_names: tuple[str, ...], target_names: tuple[str, ...]
+) -> EEDistances:
     """`ee_distances` over every step of every episode (a dataset's demonstrated states)."""
     if len(episodes) == 0:
         raise ValueError("episodes: the dataset has no episodes, so there are no distances to measure")
@@ -113,8 +114,10 @@ class LambdaChoice:
 
     def describe(self) -> str:
         """One sentence: the value and the statistic behind it."""
-        return (f"the {self.quantile:g} quantile of {self.binding}'s distance from the EE over all "
-                f"{self.n_steps} demonstrated steps, rounded up to {LAM_DIGITS} significant digits")  # fmt: skip
+        return (
+            f"the {self.quantile:g} quantile of {self.binding}'s distance from the EE over all "
+            f"{self.n_steps} demonstrated steps, rounded up to {LAM_DIGITS} significant digits"
+        )
 
     def to_dict(self) -> dict:
         """JSON values (`lam`, `quantile`, `binding`, per-name `quantiles` and `clipped`, `n_steps`, `rule`)."""
@@ -147,8 +150,10 @@ def choose_lam(dist: EEDistances, quantile: float = DEFAULT_QUANTILE) -> LambdaC
     steps. The distances are frame-independent, so one λ serves every frame (`ee_distances`).
     """
     if not dist.names:
-        raise ValueError("entity_names, target_names: the dataset names no entities and no targets, so T2 has "
-                         "nothing to project and λ nothing to measure")  # fmt: skip
+        raise ValueError(
+            "entity_names, target_names: the dataset names no entities and no targets, so T2 has "
+            "nothing to project and λ nothing to measure"
+        )
     if len(dist.distances) == 0:
         raise ValueError("dist: no demonstrated steps to measure λ on (an empty dataset)")
     if isinstance(quantile, bool) or not (np.isfinite(quantile) and 0 < quantile <= 1):
@@ -156,11 +161,14 @@ def choose_lam(dist: EEDistances, quantile: float = DEFAULT_QUANTILE) -> LambdaC
     quantiles = np.quantile(dist.distances, quantile, axis=0)
     top = int(np.argmax(quantiles))
     if not quantiles[top] > 0:
-        raise ValueError(f"dist: every entity and target lies at the EE in more than a share {quantile:g} of the "
-                         "steps, so no positive λ follows from them")  # fmt: skip
+        raise ValueError(
+            f"dist: every entity and target lies at the EE in more than a share {quantile:g} of the "
+            "steps, so no positive λ follows from them"
+        )
     lam = _round_up(float(quantiles[top]), LAM_DIGITS)
-    return LambdaChoice(lam, float(quantile), dist.names, quantiles, dist.names[top], dist.beyond(lam),
-                        len(dist.distances))  # fmt: skip
+    return LambdaChoice(
+        lam, float(quantile), dist.names, quantiles, dist.names[top], dist.beyond(lam), len(dist.distances)
+    )
 
 
 def lam_grid(dist: EEDistances, n: int = 50) -> np.ndarray:
@@ -172,8 +180,9 @@ def lam_grid(dist: EEDistances, n: int = 50) -> np.ndarray:
     return np.linspace(top / n, top, n)
 
 
-def plot_clipped_curve(dist: EEDistances, choice: LambdaChoice, path, title: str,
-                       reference: float | None = None) -> "Path":  # fmt: skip
+def plot_clipped_curve(
+    dist: EEDistances, choice: LambdaChoice, path, title: str, reference: float | None = None
+) -> Path:
     """Share of demonstrated steps T2 clips against λ, one line per entity and target; the
     chosen λ (and `reference`, e.g. the task's paper λ) marked. Written as PNG to `path`."""
     import matplotlib

@@ -26,16 +26,16 @@ class Observation:
     targets: np.ndarray
     extras: np.ndarray
 
-    def __getitem__(self, index) -> "Observation":
+    def __getitem__(self, index) -> Observation:
         """Index the leading dimensions of every field alike."""
         return Observation(self.ee[index], self.entities[index], self.targets[index], self.extras[index])
 
     @staticmethod
-    def stack(observations: "list[Observation]", axis: int = 0) -> "Observation":
+    def stack(observations: list[Observation], axis: int = 0) -> Observation:
         """Stack observations along a new leading axis (time or batch)."""
         return Observation(*(np.stack([getattr(o, f) for o in observations], axis=axis) for f in _FIELDS))
 
     @staticmethod
-    def concatenate(observations: "Sequence[Observation]") -> "Observation":
+    def concatenate(observations: Sequence[Observation]) -> Observation:
         """Join observations along their first leading axis (e.g. the steps of many episodes)."""
         return Observation(*(np.concatenate([getattr(o, f) for o in observations]) for f in _FIELDS))

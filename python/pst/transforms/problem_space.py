@@ -309,7 +309,10 @@ class ProblemSpace:
             frame = self._frame(ee[:, -1])
             group = "se2" if d == 2 else "se3"
             # Each Rust call takes the frame (B, pose_dim) and its entities (B, M, ·).
-            to_frame, points_to_frame = getattr(_native, f"{group}_to_frame"), getattr(_native, f"{group}_points_to_frame")
+            to_frame, points_to_frame = (
+                getattr(_native, f"{group}_to_frame"),
+                getattr(_native, f"{group}_points_to_frame"),
+            )
             ee = to_frame(frame, ee)
             ent = to_frame(frame, ent.reshape(B, T * K, pd)).reshape(B, T, K, pd)
             tgt_pos = points_to_frame(frame, tgt.reshape(B, T * F, d)).reshape(B, T, F, d)
@@ -423,7 +426,7 @@ class ProblemSpace:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "ProblemSpace":
+    def from_dict(cls, d: dict[str, Any]) -> ProblemSpace:
         """The problem space `to_dict` described; ValueError on unknown or missing keys."""
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)

@@ -168,7 +168,9 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
         if ring_position(pose)[1] < RING_MIN_Y:
             raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} puts the ring over the table's edge")
         if not within_reach(pose):
-            raise ValueError(f"options['object_pose']: tool pose {pose.tolist()} puts the handle beyond the arm's reach")
+            raise ValueError(
+                f"options['object_pose']: tool pose {pose.tolist()} puts the handle beyond the arm's reach"
+            )
 
     def _sample_pose(self, rng: np.random.Generator) -> np.ndarray:
         while True:
@@ -196,7 +198,9 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
         d = self.data
         return {
             "ee": np.concatenate((self._hand_pos(), quat_of_yaw(self.hand_yaw()))),
-            "entities": np.concatenate((d.site_xpos[self._handle_site], canonical_quat(d.xquat[self._tool_body])))[None],
+            "entities": np.concatenate((d.site_xpos[self._handle_site], canonical_quat(d.xquat[self._tool_body])))[
+                None
+            ],
             "targets": PEG_TOP[None].copy(),
             "extras": np.array([self._gripper_opening()]),
         }
@@ -211,7 +215,9 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
         axis[2] = 0.0
         axis /= max(float(np.linalg.norm(axis)), 1e-9)
         along = float(np.dot(self._hand_pos() - handle, axis))
-        grasp_point = handle + along * axis if abs(along) < SawyerNutAssemblyEnvV3.WRENCH_HANDLE_LENGTH / 2 else handle.copy()
+        grasp_point = (
+            handle + along * axis if abs(along) < SawyerNutAssemblyEnvV3.WRENCH_HANDLE_LENGTH / 2 else handle.copy()
+        )
         grab = self._sim._gripper_caging_reward(
             action,
             grasp_point,

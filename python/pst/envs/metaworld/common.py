@@ -76,7 +76,9 @@ def observation_space(n_entities: int, n_targets: int, n_extras: int) -> spaces.
     return spaces.Dict(
         {
             "ee": spaces.Box(pose_low, -pose_low, dtype=np.float64),
-            "entities": spaces.Box(np.tile(pose_low, (n_entities, 1)), np.tile(-pose_low, (n_entities, 1)), dtype=np.float64),
+            "entities": spaces.Box(
+                np.tile(pose_low, (n_entities, 1)), np.tile(-pose_low, (n_entities, 1)), dtype=np.float64
+            ),
             "targets": spaces.Box(-POSITION_BOUND, POSITION_BOUND, (n_targets, 3), dtype=np.float64),
             "extras": spaces.Box(0.0, 1.0, (n_extras,), dtype=np.float64),
         }
@@ -108,7 +110,9 @@ class MetaWorldEnv(gym.Env[dict, np.ndarray], abc.ABC):
 
     def __init__(self, hand_low: np.ndarray, hand_high: np.ndarray, render_mode: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode: expected None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+            raise ValueError(
+                f"render_mode: expected None or one of {self.metadata['render_modes']}, got {render_mode!r}"
+            )
         self.render_mode = render_mode
         self._sim: SawyerXYZEnv = self._make_sim(render_mode)
         self.model, self.data = self._sim.model, self._sim.data
@@ -181,7 +185,9 @@ class MetaWorldEnv(gym.Env[dict, np.ndarray], abc.ABC):
         if "object_pose" in options:
             pose = np.asarray(options["object_pose"], dtype=np.float64)
             if pose.shape != (self.pose_dim,) or not np.isfinite(pose).all():
-                raise ValueError(f"options['object_pose']: expected {self.pose_dim} finite numbers, got {options['object_pose']!r}")
+                raise ValueError(
+                    f"options['object_pose']: expected {self.pose_dim} finite numbers, got {options['object_pose']!r}"
+                )
             self._check_pose(pose)
         else:
             pose = self._sample_pose(self.np_random)
@@ -226,8 +232,8 @@ class MetaWorldEnv(gym.Env[dict, np.ndarray], abc.ABC):
 
     def _gripper_opening(self) -> float:
         """Finger distance / 0.1 m clipped to [0, 1] (Meta-World's `obs[3]`; 1 is open)."""
-        r, l = self._claws
-        return min(max(float(np.linalg.norm(self.data.xpos[r] - self.data.xpos[l])) / 0.1, 0.0), 1.0)
+        right, left = self._claws
+        return min(max(float(np.linalg.norm(self.data.xpos[right] - self.data.xpos[left])) / 0.1, 0.0), 1.0)
 
     def render(self):
         """An RGB frame `(H, W, 3)` uint8 from Meta-World's renderer (render_mode `rgb_array`)."""

@@ -12,8 +12,8 @@ import math
 import numpy as np
 
 from pst.envs.metaworld.assembly import ALPHA_LIMIT, GRASP_OFFSET, HANDLE_TO_RING
-from pst.transforms.rotations import yaw_of_quat
 from pst.transforms.observation import Observation
+from pst.transforms.rotations import yaw_of_quat
 
 GAIN = 10.0
 """Meta-World's proportional gain from position error (m) to the position command."""
@@ -31,7 +31,9 @@ Assembly expert lifts only then, as Meta-World's PickPlace expert waits for its 
 def _check(obs: Observation, name: str) -> None:
     ee = np.asarray(obs.ee)
     if ee.ndim != 2 or ee.shape[1] != 7 or np.asarray(obs.entities).shape[1:] != (1, 7):
-        raise ValueError(f"obs: expected ee (N, 7) and entities (N, 1, 7) for {name}, got {ee.shape} and {np.asarray(obs.entities).shape}")
+        raise ValueError(
+            f"obs: expected ee (N, 7) and entities (N, 1, 7) for {name}, got {ee.shape} and {np.asarray(obs.entities).shape}"
+        )
 
 
 def pickplace_expert(obs: Observation) -> np.ndarray:
