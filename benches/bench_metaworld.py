@@ -21,7 +21,7 @@ import metaworld
 import numpy as np
 from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv
 from pst.envs.metaworld.pickplace import GOAL, _CubePickPlaceSim
-from pst.eval.parallel import ProcessBatchEnv
+from pst.envs.process_pool import ProcessBatchEnv
 from pst.tasks import get_task
 
 

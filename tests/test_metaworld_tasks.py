@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pst.envs.metaworld import MetaWorldAssemblyEnv, MetaWorldPickPlaceEnv, assembly, pickplace
 from pst.envs.metaworld.experts import assembly_expert, pickplace_expert
-from pst.eval.parallel import ProcessBatchEnv
+from pst.envs.process_pool import ProcessBatchEnv
 from pst.tasks import get_task
 from pst.transforms.observation import Observation
 

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from pst.envs.metaworld.assembly import MetaWorldAssemblyEnv
 from pst.envs.metaworld.pickplace import MetaWorldPickPlaceEnv
-from pst.eval.parallel import ProcessBatchEnv
+from pst.envs.process_pool import ProcessBatchEnv
 
 
 def test_envs_own_copies_of_the_compiled_model():

@@ -143,7 +143,7 @@ class _MetaWorldTask(Task):
 
     def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
         """One env per row of `inits` in worker processes (pst.eval.parallel), reset to it."""
-        from pst.eval.parallel import ProcessBatchEnv
+        from pst.envs.process_pool import ProcessBatchEnv
 
         inits = self._check_inits(inits)
         return ProcessBatchEnv(self._env_cls(), [{"object_pose": tuple(map(float, p))} for p in inits])
