@@ -1,5 +1,5 @@
 //! `pst._native`: the Python face of the pure crates. Each domain has its own small
-//! binding file; every call passes [`gate::gate`], which releases the GIL, catches
+//! binding file; every call passes `gate::gate`, which releases the GIL, catches
 //! panics and maps errors to Python exceptions.
 
 mod gate;
