@@ -1,5 +1,7 @@
 """Type stubs of the native module ``pst._native`` (built from crates/pst-py)."""
 
+from typing import final
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -24,7 +26,22 @@ def se3_vectors_from_frame(frame: ArrayLike, vectors: ArrayLike) -> NDArray[np.f
 def project_to_ball(points: ArrayLike, lam: float) -> NDArray[np.float64]: ...
 
 # PushT (crates/pst-pusht-sim). Arrays are C-contiguous float64; px, rad, y downwards.
+# The task's constants, defined once in the crate (geometry, sampler, batch).
 
+PUSHT_WORLD_SIZE: float  # side of the square world
+PUSHT_TARGET: tuple[float, float]  # the keypoint's target, the world centre
+PUSHT_AGENT_RADIUS: float
+PUSHT_SUCCESS_DISTANCE: float  # success: the keypoint at most this far from the target
+PUSHT_KEYPOINT: tuple[float, float]  # the T's area centroid in its body frame
+PUSHT_T_BOXES: tuple[tuple[tuple[float, float], tuple[float, float]], ...]  # (centre, half extents), body frame
+PUSHT_T_REACH: float  # radius of the smallest disc about the keypoint that holds the T
+PUSHT_ID_RADII: tuple[float, float]  # the ID torus' keypoint radii from the target
+PUSHT_OOD_RADII: tuple[float, float]
+PUSHT_START_GAP: float  # least gap between a sampled T and the agent's start disc
+PUSHT_OBS_DIM: int
+PUSHT_MAX_ENVS: int  # the most envs one PushTBatch holds
+
+@final
 class PushTBatch:
     """N PushT envs; `step` and `observe` write into the caller's buffers."""
 
@@ -38,6 +55,7 @@ class PushTBatch:
     def observe(self, obs_out: NDArray[np.float64]) -> None: ...
     def initial_distance(self) -> NDArray[np.float64]: ...
 
+@final
 class PushTExpert:
     def __init__(self, num_envs: int, seed: int) -> None: ...
     @property

@@ -1,4 +1,5 @@
-//! Bindings of `pst-pusht-sim`: `PushTBatch`, `PushTExpert` and the ID/OOD sampler.
+//! Bindings of `pst-pusht-sim`: `PushTBatch`, `PushTExpert`, the ID/OOD sampler and the
+//! task's constants.
 //!
 //! Arrays are C-contiguous float64 (the Python wrappers in `pst.envs.pusht` make them so);
 //! `step` and `observe` write into buffers the caller owns, so a step allocates nothing.
@@ -218,7 +219,32 @@ fn pusht_sample_poses<'py>(
     Ok(poses)
 }
 
+/// The task's fixed numbers, as module constants `PUSHT_*`: the one definition is the crate's
+/// (`geometry`, `sampler`, `batch`), so Python reads them instead of restating them. Pairs are
+/// tuples `(x, y)` or `(low, high)`, px.
+fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    use sim::geometry as g;
+    m.add("PUSHT_WORLD_SIZE", g::WORLD_SIZE)?;
+    m.add("PUSHT_TARGET", (g::TARGET[0], g::TARGET[1]))?;
+    m.add("PUSHT_AGENT_RADIUS", g::AGENT_RADIUS)?;
+    m.add("PUSHT_SUCCESS_DISTANCE", g::SUCCESS_DISTANCE)?;
+    m.add("PUSHT_KEYPOINT", (g::KEYPOINT[0], g::KEYPOINT[1]))?;
+    let boxes: Vec<_> = g::T_BOXES
+        .iter()
+        .map(|(c, h)| ((c[0], c[1]), (h[0], h[1])))
+        .collect();
+    m.add("PUSHT_T_BOXES", pyo3::types::PyTuple::new(m.py(), boxes)?)?;
+    m.add("PUSHT_T_REACH", g::T_REACH)?;
+    m.add("PUSHT_ID_RADII", sim::sampler::ID_RADII)?;
+    m.add("PUSHT_OOD_RADII", sim::sampler::OOD_RADII)?;
+    m.add("PUSHT_START_GAP", sim::sampler::START_GAP)?;
+    m.add("PUSHT_OBS_DIM", OBS_DIM)?;
+    m.add("PUSHT_MAX_ENVS", sim::MAX_ENVS)?;
+    Ok(())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    add_constants(m)?;
     m.add_class::<PyPushTBatch>()?;
     m.add_class::<PyPushTExpert>()?;
     m.add_function(wrap_pyfunction!(pusht_sample_poses, m)?)?;

@@ -24,14 +24,22 @@ from pst.envs.render import draw_frame
 ActionMode = Literal["absolute", "delta"]
 Split = Literal["id", "ood"]
 
-WORLD_SIZE = 1500.0
-MAX_ENVS = 65_536
+# The task's numbers are the Rust crate's (pst-pusht-sim), read from the extension.
+WORLD_SIZE: float = _native.PUSHT_WORLD_SIZE
+"""Side of the square world, px; the walls lie just outside `[0, WORLD_SIZE]²`."""
+TARGET: tuple[float, float] = _native.PUSHT_TARGET
+"""The keypoint's target, the world centre, px."""
+SUCCESS_DISTANCE: float = _native.PUSHT_SUCCESS_DISTANCE
+"""An episode succeeds when the keypoint ends within this distance of the target, px."""
+ID_RADII: tuple[float, float] = _native.PUSHT_ID_RADII
+"""Keypoint radii from the target of the in-distribution starts (the paper's appendix), px."""
+OOD_RADII: tuple[float, float] = _native.PUSHT_OOD_RADII
+"""Keypoint radii from the target of the out-of-distribution starts, px."""
+MAX_ENVS: int = _native.PUSHT_MAX_ENVS
 """The most envs one `RustPushTVec` holds (each is a rapier world of ~28 kB): a larger count
 is refused with ValueError rather than left to exhaust memory."""
 HORIZON = 300
 """Env steps per episode (10 Hz): the expert solves the farthest OOD starts in ~120."""
-SUCCESS_DISTANCE = 20.0
-"""An episode succeeds when the keypoint ends within this distance of the target, px."""
 
 _OBS_LOW = np.array([0.0, 0.0, 0.0, 0.0, -np.pi])
 _OBS_HIGH = np.array([WORLD_SIZE, WORLD_SIZE, WORLD_SIZE, WORLD_SIZE, np.pi])

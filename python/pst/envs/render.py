@@ -6,14 +6,20 @@ import functools
 
 import numpy as np
 
-WORLD_SIZE = 1500.0
-TARGET = (750.0, 750.0)
-AGENT_RADIUS = 15.0
-KEYPOINT_Y = (120.0 * 30.0 * 15.0 + 30.0 * 90.0 * 75.0) / (120.0 * 30.0 + 30.0 * 90.0)
+from pst import _native
+
+# The geometry is the Rust crate's (pst-pusht-sim); pst.envs.pusht imports this module, so
+# the numbers are read from the extension here rather than from there.
+WORLD_SIZE = _native.PUSHT_WORLD_SIZE
+TARGET = _native.PUSHT_TARGET
+AGENT_RADIUS = _native.PUSHT_AGENT_RADIUS
+KEYPOINT_X, KEYPOINT_Y = _native.PUSHT_KEYPOINT
 # The T's rectangles in the body frame (origin at the middle of the bar's outer edge), px.
-T_BOXES = (((0.0, 15.0), (60.0, 15.0)), ((0.0, 75.0), (15.0, 45.0)))
-ID_RADII = (32.0, 180.0)
-OOD_RADII = (180.0, 534.0)
+T_BOXES = _native.PUSHT_T_BOXES
+ID_RADII = _native.PUSHT_ID_RADII
+OOD_RADII = _native.PUSHT_OOD_RADII
+# The farthest point of the T from its keypoint, px, with a margin for the pixels' extent.
+T_REACH = _native.PUSHT_T_REACH + 2.0
 
 BACKGROUND = (255, 255, 255)
 T_COLOUR = (119, 136, 153)
@@ -39,7 +45,7 @@ def draw_frame(obs: np.ndarray, size: int = 512) -> np.ndarray:
     rows, cols = _window(centres, kx, ky, T_REACH)
     x, y = np.meshgrid(centres[cols], centres[rows])
     dx, dy = x - kx, y - ky
-    bx, by = c * dx + s * dy, -s * dx + c * dy + KEYPOINT_Y
+    bx, by = c * dx + s * dy + KEYPOINT_X, -s * dx + c * dy + KEYPOINT_Y
     inside = np.zeros(x.shape, bool)
     for (cx, cy), (hx, hy) in T_BOXES:
         inside |= (np.abs(bx - cx) <= hx) & (np.abs(by - cy) <= hy)
@@ -50,10 +56,6 @@ def draw_frame(obs: np.ndarray, size: int = 512) -> np.ndarray:
     x, y = np.meshgrid(centres[cols], centres[rows])
     frame[rows, cols][np.hypot(x - ax, y - ay) <= AGENT_RADIUS] = AGENT_COLOUR
     return frame
-
-
-# The farthest point of the T from its keypoint, px (a bar or stem corner), with a margin.
-T_REACH = max(float(np.hypot(60.0, KEYPOINT_Y)), float(np.hypot(15.0, 120.0 - KEYPOINT_Y))) + 2.0
 
 
 def _window(centres: np.ndarray, x: float, y: float, radius: float) -> tuple[slice, slice]:
