@@ -1,0 +1,146 @@
+"""The package's layers hold: no module imports a higher layer (docs/ARCHITECTURE.md).
+
+Two checks. Statically, every `import` of a pst module anywhere in a file (functions
+included, `if TYPE_CHECKING:` blocks excepted: type-only references run nothing) names the
+same or a lower layer. Dynamically, each layer's modules import in a fresh interpreter in
+which every higher layer is blocked, so an import the static scan cannot see (one built at
+run time, or through a third-party module) is caught too.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pst
+
+# Lowest first. A module may import its own layer and the layers below it.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("pst", "pst._native", "pst.fileio", "pst.device"),
+    ("pst.transforms",),
+    ("pst.envs",),
+    ("pst.data",),
+    ("pst.tasks",),
+    ("pst.policies",),
+    ("pst.train",),
+    ("pst.eval",),
+    ("pst.pipeline", "pst.cli", "pst.teleop", "pst.deploy", "pst.__main__"),
+)
+_LEVEL = {name: i for i, layer in enumerate(LAYERS) for name in layer}
+PACKAGE = Path(pst.__file__).parent
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _is_module(name: str) -> bool:
+    rel = PACKAGE.parent.joinpath(*name.split("."))
+    return rel.is_dir() or rel.with_suffix(".py").exists() or any(rel.parent.glob(rel.name + ".*.so"))
+
+
+def _level(name: str) -> int:
+    """The layer of module `name`: that of its top-level pst module (`pst.X`)."""
+    key = ".".join(name.split(".")[:2])
+    if key not in _LEVEL:
+        raise KeyError(f"{key} is in no layer: add it to LAYERS in {__file__}")
+    return _LEVEL[key]
+
+
+def _imports(tree: ast.Module) -> list[tuple[str, int]]:
+    """`(module, line)` of each runtime import of a pst module in `tree`."""
+    found: list[tuple[str, int]] = []
+
+    def visit(node: ast.AST) -> None:
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            for child in node.orelse:
+                visit(child)
+            return
+        if isinstance(node, ast.Import):
+            found.extend((alias.name, node.lineno) for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.append((node.module, node.lineno))
+            # `from pst import _native` imports a module; `from pst.train import Agent` a name.
+            found.extend(
+                (f"{node.module}.{alias.name}", node.lineno)
+                for alias in node.names
+                if _is_module(f"{node.module}.{alias.name}")
+            )
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
+    return [(name, line) for name, line in found if name == "pst" or name.startswith("pst.")]
+
+
+SOURCES = sorted(PACKAGE.rglob("*.py"))
+
+
+def test_every_module_has_a_layer():
+    missing = {".".join(_module_name(p).split(".")[:2]) for p in SOURCES} - set(_LEVEL)
+    assert not missing, f"modules in no layer: {sorted(missing)}; add them to LAYERS"
+
+
+def test_no_module_imports_a_higher_layer():
+    violations = []
+    for path in SOURCES:
+        module = _module_name(path)
+        for name, line in _imports(ast.parse(path.read_text(), str(path))):
+            if _level(name) > _level(module):
+                violations.append(f"{path.relative_to(PACKAGE.parent)}:{line}: {module} imports {name}")
+    assert not violations, "imports of a higher layer:\n" + "\n".join(violations)
+
+
+# The child imports the layers bottom-up in one fresh interpreter: layer i's modules are imported
+# while every layer above i is blocked (a meta-path finder raising ImportError), then layer i+1
+# is unblocked. No module of layer i can have been imported earlier (the layers below had it
+# blocked), so this is the same check as one interpreter per layer, at the cost of one import
+# of torch and diffusers instead of one per layer.
+_CHILD = """
+import importlib, json, pkgutil, sys, traceback
+
+layers = json.loads(sys.argv[1])
+blocked = set()
+
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if any(name == b or name.startswith(b + ".") for b in blocked):
+            raise ImportError(f"{name} is a higher layer (blocked)")
+        return None
+
+sys.meta_path.insert(0, Block())
+for i, layer in enumerate(layers):
+    blocked = {name for higher in layers[i + 1 :] for name in higher}
+    for top in layer:
+        try:
+            module = importlib.import_module(top)
+            if top != "pst":  # the root package's submodules are the other layers
+                for info in pkgutil.walk_packages(getattr(module, "__path__", []), top + "."):
+                    importlib.import_module(info.name)
+        except ImportError:
+            sys.exit(f"{top} (layer {i}) imports a higher layer:\\n{traceback.format_exc()}")
+"""
+
+
+def _import_bottom_up(layers: list[list[str]]) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-c", _CHILD, json.dumps(layers)], capture_output=True, text=True, timeout=600
+    )
+
+
+def test_each_layer_imports_with_the_higher_layers_blocked():
+    # The top layer is left out: nothing is above it, and pst.__main__ would run the CLI.
+    layers = [[name for name in layer if _is_module(name)] for layer in LAYERS[:-1]]
+    result = _import_bottom_up(layers)
+    assert result.returncode == 0, result.stderr[-4000:]
+
+
+def test_blocking_is_effective():
+    """The check above can fail: pst.data imports pst.transforms, so with pst.data below it fails."""
+    result = _import_bottom_up([["pst"], ["pst.data"], ["pst.transforms"]])
+    assert result.returncode != 0
+    assert "pst.transforms is a higher layer (blocked)" in result.stderr
