@@ -20,9 +20,9 @@ from gymnasium.vector.utils import batch_space
 
 from pst import _native
 from pst.envs.render import draw_frame
+from pst.envs.splits import Split, check_split
 
 ActionMode = Literal["absolute", "delta"]
-Split = Literal["id", "ood"]
 
 # The task's numbers are the Rust crate's (pst-pusht-sim), read from the extension.
 WORLD_SIZE: float = _native.PUSHT_WORLD_SIZE
@@ -50,9 +50,7 @@ def sample_initial_poses(split: Split, n: int, seed: int) -> np.ndarray:
     around the target (ID radii [32, 180] px, OOD [180, 534] px), theta uniform, poses whose T
     would come within 5 px of the agent's start drawn again. Reproducible from `seed`, an
     integer in [0, 2**64)."""
-    if split not in ("id", "ood"):
-        raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
-    return _native.pusht_sample_poses(split, _integer("n", n, low=0), _seed(seed))
+    return _native.pusht_sample_poses(check_split(split), _integer("n", n, low=0), _seed(seed))
 
 
 def _integer(name: str, value: Any, *, low: int = 1, high: int | None = None) -> int:
@@ -117,10 +115,7 @@ def _pose_option(options: dict[str, Any], n: int) -> np.ndarray | None:
 
 
 def _split_option(options: dict[str, Any]) -> Split:
-    split = options.get("split", "id")
-    if split not in ("id", "ood"):
-        raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
-    return split
+    return check_split(options.get("split", "id"))
 
 
 class RustPushTEnv(gym.Env):
