@@ -70,7 +70,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
 
     task = get_task("rust-pusht")
-    sets = make_eval_sets(task, task.n_eval_id, task.n_eval_ood, seed=1000)
+    sets = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, seed=1000)
     if args.checkpoint is not None:
         agent = Agent.from_checkpoint(args.checkpoint, device="cpu", num_inference_steps=args.inference_steps)
         cfg = agent.policy.config
@@ -81,7 +81,7 @@ def main() -> None:
         )
         trained = f"checkpoint {args.checkpoint}"
     else:
-        space = task.problem_space(args.space, task.default_lam if args.space == "T2" else None, 1, 1)
+        space = task.problem_space(args.space, None, 1, 1)
         with tempfile.TemporaryDirectory() as tmp:
             episodes = task.collect_demos(args.demos, seed=0)
             cfg = TrainConfig(policy=MLPConfig(), epochs=args.epochs, batch_size=256)
@@ -94,7 +94,7 @@ def main() -> None:
     n = len(sets.inits)
     env = task.make_batch_env(sets.inits)
     t0 = time.perf_counter()
-    res = rollout(agent, env, task.horizon)
+    res = rollout(agent, env, task.spec.horizon)
     wall = time.perf_counter() - t0
     env.close()
     transforms = agent.space.seconds
@@ -105,15 +105,15 @@ def main() -> None:
     t0 = time.perf_counter()
     for i in range(args.sequential):
         one = task.make_batch_env(sets.inits[i : i + 1])
-        rollout(agent, one, task.horizon)
+        rollout(agent, one, task.spec.horizon)
         one.close()
     seq = (time.perf_counter() - t0) / args.sequential * n
 
     print(
         f"rust-pusht, {kind} in {agent.space.kind} ({trained}), "
-        f"{n} episodes x {task.horizon} steps, torch threads {torch.get_num_threads()}"
+        f"{n} episodes x {task.spec.horizon} steps, torch threads {torch.get_num_threads()}"
     )
-    print(f"  batched (all {n} at once)   {wall:8.2f} s   {n * task.horizon / wall:9.0f} env-steps/s")
+    print(f"  batched (all {n} at once)   {wall:8.2f} s   {n * task.spec.horizon / wall:9.0f} env-steps/s")
     print(f"    env stepping              {res.seconds['env']:8.2f} s   {res.seconds['env'] / wall:6.1%}")
     print(f"    policy network            {network:8.2f} s   {network / wall:6.1%}")
     print(f"    problem-space transforms  {transforms:8.2f} s   {transforms / wall:6.1%}")

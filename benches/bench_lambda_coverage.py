@@ -75,7 +75,7 @@ def main() -> None:
     choice = choose_lam(episode_distances(data.episodes, layout.entities, layout.targets))
     t2 = time.perf_counter()
     task = get_task(data.metadata.task)
-    sets = make_eval_sets(task, task.n_eval_id, task.n_eval_ood, 1000)
+    sets = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, 1000)
     t3 = time.perf_counter()
     states = evaluation_states(task, sets, "expert")
     t4 = time.perf_counter()

@@ -33,6 +33,7 @@ from pst.data.windows import make_dataset
 from pst.device import autocast
 from pst.pipeline import make_run_config
 from pst.policies import make_policy
+from pst.tasks import get_task
 from pst.train import TrainConfig, paper_config, resolve_device, train
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
@@ -222,10 +223,10 @@ def main() -> None:
         f"{args.episodes} episodes x {args.length} steps, PushT-shaped, T2 (lambda = 150 px); "
         f"load average {os.getloadavg()[0]:.1f}"
     )
-    bench("MLP (5 x 512)", paper_config("mlp", "rust-pusht"), episodes, args.mlp_steps, device)
+    bench("MLP (5 x 512)", paper_config("mlp", get_task("rust-pusht")), episodes, args.mlp_steps, device)
     bench(
         "Diffusion Policy (8 layers, width 256)",
-        paper_config("diffusion", "rust-pusht"),
+        paper_config("diffusion", get_task("rust-pusht")),
         episodes,
         args.dp_steps,
         device,
@@ -234,7 +235,7 @@ def main() -> None:
     bench("Diffusion Policy, default profile", default_dp, episodes, 45, device)
     bench_precision(
         "DP precision, the paper's size (8 x 256)",
-        paper_config("diffusion", "rust-pusht"),
+        paper_config("diffusion", get_task("rust-pusht")),
         args.precision_steps,
         device,
         args.compile,

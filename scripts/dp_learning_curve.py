@@ -33,16 +33,14 @@ def train_and_log(args: argparse.Namespace) -> None:
     torch.set_num_threads(args.threads)
     task = get_task("rust-pusht")
     demos_path = Path(args.data_dir) / f"rust-pusht-{args.demos}-0.mcap"
-    from pst.data.demos import collect_demos, load_demos
-
     episodes = (
-        load_demos(task, args.demos, 0, demos_path)
+        task.load_demos(args.demos, 0, demos_path)
         if demos_path.exists()
-        else collect_demos(task, args.demos, 0, demos_path)
+        else task.record_demos(args.demos, 0, demos_path)
     )
     sets = make_eval_sets(task, args.eval_id, 1, seed=1000)
     id_sets = replace(sets, ood=sets.ood[:0])
-    base = paper_config("diffusion", "rust-pusht").policy
+    base = paper_config("diffusion", task).policy
     policy = replace(
         base,
         n_layers=args.layers,

@@ -34,7 +34,6 @@ def main() -> None:
     args = ap.parse_args()
 
     import torch
-    from pst.data.demos import collect_demos, load_demos
     from pst.data.windows import make_dataset
     from pst.policies import DiffusionConfig, Normalizer, make_policy
     from pst.tasks import get_task
@@ -42,7 +41,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     task = get_task("rust-pusht")
-    episodes = load_demos(task, 200, 0, args.data) if args.data.exists() else collect_demos(task, 200, 0, args.data)
+    episodes = task.load_demos(200, 0, args.data) if args.data.exists() else task.record_demos(200, 0, args.data)
     data = make_dataset(episodes, task.problem_space("T2", None, 2, 16))
     x_norm, y_norm = Normalizer.fit(data.x, "minmax"), Normalizer.fit(data.y, "minmax")
     x = x_norm.normalize(torch.from_numpy(data.x).float())

@@ -34,7 +34,7 @@ def main() -> None:
     from pst.train import Agent
 
     task = get_task("rust-pusht")
-    full = make_eval_sets(task, task.n_eval_id, task.n_eval_ood, args.eval_seed)
+    full = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, args.eval_seed)
     sets = replace(full, id=full.id[: args.n_id], ood=full.ood[: args.n_ood])
     splits = sets.splits
     rows = []
@@ -45,7 +45,7 @@ def main() -> None:
         )
         env = task.make_batch_env(sets.inits)
         t0 = time.perf_counter()
-        res = rollout(agent, env, task.horizon, progress=True)
+        res = rollout(agent, env, task.spec.horizon, progress=True)
         wall = time.perf_counter() - t0
         env.close()
         row = {"sampler": sampler, "steps": int(steps), "eval_s": wall, "threads": torch.get_num_threads()}

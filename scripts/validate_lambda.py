@@ -83,7 +83,7 @@ def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
         "env": env,
         "runs": [str(r["_run"]) for r in results],
         "auto_lam": auto,
-        "task_lam": float(task.default_lam),
+        "task_lam": task.spec.default_lam,
         "best_lam": best,
     }
     record["ood_reward"] = {_label(*v): {"mean": m, "std": s} for v, (m, s) in ood.items()}

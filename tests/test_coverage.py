@@ -95,7 +95,7 @@ class ExpertReachTask(ReachTask):
     def expert_episodes(self, inits, seed):
         env = ReachEnv(inits)
         obs, steps = env.reset(), []
-        for _ in range(self.horizon):
+        for _ in range(self.spec.horizon):
             action = obs.entities[:, 0, :2].copy()
             steps.append((obs, action))
             obs, _, _ = env.step(action)
@@ -103,7 +103,7 @@ class ExpertReachTask(ReachTask):
             Episode(
                 Observation.stack([o[i] for o, _ in steps]),
                 np.stack([a[i] for _, a in steps]),
-                np.zeros(self.horizon),
+                np.zeros(self.spec.horizon),
                 inits[i],
                 True,
             )
@@ -120,7 +120,7 @@ def test_report_means_per_bin_and_split_and_labels(states):
     report = coverage(task, episodes, variants, sets, states=states, n_ood_bins=3)
     assert [c.label for c in report.spaces] == ["P", "T1", "T2-lam5", "T2-lam40"]
     n = len(sets.inits)
-    assert report.n_states == (n if states == "initial" else n * task.horizon)
+    assert report.n_states == (n if states == "initial" else n * task.spec.horizon)
     d = report.to_dict()
     bins = np.searchsorted(report.edges, task.ood_distance(sets.inits), side="left").clip(0, 3)
     for c in report.spaces:

@@ -12,7 +12,7 @@ from pst.eval.heatmap import interpolate_grid, mean_per_start, square_extent
 from pst.eval.report import EPISODE_KEYS, episode_records, summary, variants, write_report
 from pst.eval.rollout import RolloutResult, rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets, make_eval_sets
-from pst.tasks.base import Task
+from pst.tasks import SpaceTemplate, Task, TaskSpec
 from pst.transforms.observation import Observation
 
 
@@ -20,14 +20,15 @@ class RingTask(Task):
     """Starts on rings around the origin: ID radius in [1, 2], OOD in (2, 4]."""
 
     name = "fake-ring"
-    horizon = 5
-    default_lam = 1.0
-    n_demos = 2
-    n_eval_id = 4
-    n_eval_ood = 6
-
-    def problem_space(self, kind, lam, history, chunk):
-        raise NotImplementedError
+    spec = TaskSpec(
+        horizon=5,
+        n_demos=2,
+        n_eval_id=4,
+        n_eval_ood=6,
+        default_lam=1.0,
+        space=SpaceTemplate(dim=2, frame="translation", action="absolute"),
+        paper={},
+    )
 
     def sample_initial_states(self, split, n, seed):
         rng = np.random.default_rng(seed)

@@ -165,7 +165,7 @@ def test_run_config_keeps_auto_until_resolved(tmp_path):
         with pytest.raises(ValueError, match="lam"):
             tiny_config(tmp_path, lams=bad)
     # --profile paper (and default) without --lam keep the task's own λ.
-    assert tiny_config(tmp_path).lams == (ReachTask.default_lam,)
+    assert tiny_config(tmp_path).lams == (ReachTask.spec.default_lam,)
 
 
 def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_recorded(tmp_path, monkeypatch):
@@ -196,13 +196,13 @@ def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_record
     out = tmp_path / "run"
     results = pipeline.run(cfg, out, task=task, log=lambda *_: None)
     assert order == ["resolve", "eval sets", "train"] and trained == [{f"T2-lam{auto:g}", "T2-lam5"}]
-    assert results["lam_choice"]["lam"] == auto and results["lam_choice"]["task_lam"] == task.default_lam
+    assert results["lam_choice"]["lam"] == auto and results["lam_choice"]["task_lam"] == task.spec.default_lam
     assert list(results["config"]["lams"]) == [auto, 5.0] and results["config"]["auto_lam"] == auto
     stored = json.loads((out / "run_config.json").read_text())
     assert stored["lams"] == [auto, 5.0] and stored["auto_lam"] == auto
     report = (out / "report.md").read_text()
     assert f"T2's λ = {auto:g} was chosen from the demonstrations alone (`--lam auto`)" in report
-    assert f"The task's own λ (the paper's) is {task.default_lam:g}" in report
+    assert f"The task's own λ (the paper's) is {task.spec.default_lam:g}" in report
     assert f"T2's λ = {auto:g} from the demonstrations" in pipeline.summary_screen(results, out)
     # Resuming with the same command resolves to the same λ and is accepted; the resolved
     # numbers without `auto` are another configuration.

@@ -121,7 +121,8 @@ def test_collect_demos_records_structured_episodes():
 def test_problem_spaces(name, frame, d_a):
     task = get_task(name)
     t2 = task.problem_space("T2", None, 2, 10)
-    assert (t2.dim, t2.frame, t2.action, t2.lam, t2.history, t2.chunk) == (3, frame, "delta", task.default_lam, 2, 10)
+    lam = task.spec.default_lam
+    assert (t2.dim, t2.frame, t2.action, t2.lam, t2.history, t2.chunk) == (3, frame, "delta", lam, 2, 10)
     assert t2.action_dim == d_a == len(task.layout.actions)
     assert task.problem_space("T2", 0.05, 1, 1).lam == 0.05
     assert task.problem_space("P", None, 1, 1).lam is None

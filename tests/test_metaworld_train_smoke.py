@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from pst.eval.report import EPISODE_KEYS
 from pst.pipeline import make_run_config
+from pst.tasks import get_task
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -84,7 +85,7 @@ def test_paper_profile_resolves_to_the_papers_numbers(env):
 def test_quick_profile_of_assembly_trains_half_the_epochs():
     from pst import pipeline
 
-    quick = pipeline.QUICK_TASK[("metaworld-assembly", "mlp")]
+    quick = get_task("metaworld-assembly").spec.quick["mlp"]
     asm = make_run_config("metaworld-assembly", "mlp", "default")
     assert (asm.train.epochs, asm.train.batch_size, len(asm.seeds)) == (quick.epochs, quick.batch_size, quick.seeds)
     assert asm.train.epochs == pipeline.QUICK["mlp"].epochs // 2

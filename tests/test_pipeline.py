@@ -14,9 +14,8 @@ from pst.data.episode import Episode
 from pst.eval.report import EPISODE_KEYS
 from pst.pipeline import make_run_config, run, summary_screen
 from pst.policies import MLPConfig
-from pst.tasks.base import Task
+from pst.tasks import PaperRecipe, QuickProfile, SpaceTemplate, Task, TaskSpec, get_task
 from pst.train import TrainConfig, paper_config
-from pst.transforms import ProblemSpace
 from pst.transforms.observation import Observation
 
 STEP = 10.0
@@ -28,11 +27,6 @@ class ReachTask(Task):
     OOD (30, 60]. The agent moves toward its commanded position by at most STEP per step."""
 
     name = "toy-reach"
-    horizon = 12
-    default_lam = 15.0
-    n_demos = 8
-    n_eval_id = 6
-    n_eval_ood = 10
     layout = Layout(
         pose="SE2",
         entities=("marker",),
@@ -42,19 +36,15 @@ class ReachTask(Task):
         init=("x", "y", "theta"),
         dt=0.1,
     )
-
-    def problem_space(self, kind, lam, history, chunk):
-        return ProblemSpace(
-            kind=kind,
-            dim=2,
-            frame="translation",
-            action="absolute",
-            entity_names=("marker",),
-            target_names=("origin",),
-            lam=lam if kind == "T2" else None,
-            history=history,
-            chunk=chunk,
-        )
+    spec = TaskSpec(
+        horizon=12,
+        n_demos=8,
+        n_eval_id=6,
+        n_eval_ood=10,
+        default_lam=15.0,
+        space=SpaceTemplate(dim=2, frame="translation", action="absolute"),
+        paper={"mlp": PaperRecipe(epochs=4, batch_size=16, seeds=2)},
+    )
 
     def sample_initial_states(self, split, n, seed):
         rng = np.random.default_rng(seed)
@@ -78,7 +68,7 @@ class ReachTask(Task):
         inits = self.sample_initial_states("id", n, seed)
         env = ReachEnv(inits)
         obs, steps = env.reset(), []
-        for _ in range(self.horizon):
+        for _ in range(self.spec.horizon):
             action = obs.entities[:, 0, :2].copy()  # the expert commands the marker position
             steps.append((obs, action))
             obs, reward, info = env.step(action)
@@ -86,7 +76,7 @@ class ReachTask(Task):
             Episode(
                 obs=Observation.stack([o[i] for o, _ in steps]),
                 actions=np.stack([a[i] for _, a in steps]),
-                rewards=np.zeros(self.horizon),
+                rewards=np.zeros(self.spec.horizon),
                 init=inits[i],
                 success=bool(info["is_success"][i]),
             )
@@ -126,13 +116,6 @@ class ReachEnv:
         pass
 
 
-class PushTStandIn(ReachTask):
-    """Carries PushT's name, so that profiles resolve to the paper's PushT hyperparameters
-    without the simulator."""
-
-    name = "rust-pusht"
-
-
 def tiny_base() -> TrainConfig:
     return TrainConfig(policy=MLPConfig(hidden_layers=2, hidden_dim=32), epochs=1, batch_size=16)
 
@@ -155,25 +138,27 @@ def tiny_config(tmp_path, **kw):
 
 
 def test_profiles_resolve_to_the_paper_or_the_quick_values():
-    task = PushTStandIn()
-    paper = make_run_config("rust-pusht", "mlp", "paper", task=task)
-    assert paper.train == paper_config("mlp", "rust-pusht")
+    task = get_task("rust-pusht")
+    spec = task.spec
+    paper = make_run_config("rust-pusht", "mlp", "paper")
+    assert paper.train == paper_config("mlp", task)
     assert paper.train.epochs == 1200 and paper.train.batch_size == 1024
-    assert paper.seeds == tuple(range(8)) and paper.demos == task.n_demos
-    assert (paper.eval_id, paper.eval_ood) == (task.n_eval_id, task.n_eval_ood)
-    assert paper.lams == (task.default_lam,) and paper.spaces == ("P", "T1", "T2")
-    dp = make_run_config("rust-pusht", "diffusion", "paper", task=task)
+    assert paper.seeds == tuple(range(8)) and paper.demos == spec.n_demos
+    assert (paper.eval_id, paper.eval_ood) == (spec.n_eval_id, spec.n_eval_ood)
+    assert paper.lams == (spec.default_lam,) and paper.spaces == ("P", "T1", "T2")
+    dp = make_run_config("rust-pusht", "diffusion", "paper")
     assert dp.seeds == tuple(range(5)) and dp.train.epochs == 5010
-    quick = make_run_config("rust-pusht", "mlp", "default", task=task)
-    q = pipeline.QUICK_TASK[("rust-pusht", "mlp")]
+    assert (dp.train.policy.chunk, dp.train.policy.attn_dropout, dp.train.batch_size) == (16, 0.01, 256)
+    quick = make_run_config("rust-pusht", "mlp", "default")
+    q = spec.quick["mlp"]
     assert (quick.train.epochs, quick.train.batch_size, len(quick.seeds)) == (q.epochs, q.batch_size, q.seeds)
     # The quick profile changes only training length and batch: the network is the paper's.
     assert quick.train.policy == paper.train.policy
-    dq = make_run_config("rust-pusht", "diffusion", "default", task=task)
-    dq_paper = make_run_config("rust-pusht", "diffusion", "paper", task=task).train.policy
+    dq = make_run_config("rust-pusht", "diffusion", "default")
+    dq_paper = dp.train.policy
     q = pipeline.QUICK["diffusion"]
     assert (dq.train.epochs, dq.train.batch_size, len(dq.seeds), dq.train.precision) == (q.epochs, 128, 3, "fp32")
-    assert (dq.demos, dq.eval_id, dq.eval_ood) == (task.n_demos, task.n_eval_id, task.n_eval_ood)
+    assert (dq.demos, dq.eval_id, dq.eval_ood) == (spec.n_demos, spec.n_eval_id, spec.n_eval_ood)
     # The CPU recipe as documented (docs/RESULTS.md): a smaller transformer with a condition
     # encoder, clean-sample prediction at lr 1e-3, DDIM 8 at evaluation; the rest is the paper's.
     p = dq.train.policy
@@ -185,12 +170,26 @@ def test_profiles_resolve_to_the_paper_or_the_quick_values():
     assert (p.history, p.chunk, p.n_action_steps, p.num_train_timesteps) == (2, 16, 8, 100)
 
 
+def test_a_tasks_own_recipes_set_its_profiles():
+    own = {"mlp": QuickProfile(epochs=5, batch_size=8, seeds=2, demos=3, workers=2)}
+
+    class QuickReach(ReachTask):
+        spec = dataclasses.replace(ReachTask.spec, quick=own)
+
+    paper = make_run_config("toy-reach", "mlp", "paper", task=QuickReach())
+    assert (paper.train.epochs, paper.train.batch_size, paper.seeds, paper.demos) == (4, 16, (0, 1), 8)
+    quick = make_run_config("toy-reach", "mlp", "default", task=QuickReach())
+    assert (quick.train.epochs, quick.train.batch_size, quick.seeds, quick.demos, quick.workers) == (5, 8, (0, 1), 3, 2)
+    # A task without its own quick profile gets the policy's.
+    generic = make_run_config("toy-reach", "mlp", "default", task=ReachTask())
+    assert (generic.train.epochs, len(generic.seeds)) == (pipeline.QUICK["mlp"].epochs, pipeline.QUICK["mlp"].seeds)
+
+
 def test_explicit_options_override_the_profile():
     cfg = make_run_config(
         "rust-pusht",
         "mlp",
         "paper",
-        task=PushTStandIn(),
         epochs=3,
         seeds=(4, 7),
         lams=(5, 20),
@@ -220,7 +219,7 @@ def test_explicit_options_override_the_profile():
 )
 def test_bad_options_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
-        make_run_config("rust-pusht", "mlp", "default", task=PushTStandIn(), **kw)
+        make_run_config("rust-pusht", "mlp", "default", **kw)
 
 
 # --- the job end to end ---------------------------------------------------------------------

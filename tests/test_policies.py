@@ -17,7 +17,6 @@ from pst.policies import (
     config_to_dict,
     make_policy,
 )
-from pst.train.config import paper_config
 from pst.train.ema import EMA
 from torch import nn
 
@@ -81,8 +80,6 @@ def test_mlp_paper_architecture_and_optimiser():
     opt = policy.make_optimizer()
     assert isinstance(opt, torch.optim.Adam)
     assert opt.defaults["lr"] == 1e-3 and opt.defaults["weight_decay"] == 1e-5
-    assert paper_config("mlp", "rust-pusht").batch_size == 1024
-    assert paper_config("mlp", "rust-pusht").epochs == 1200
 
 
 def test_mlp_loss_is_mean_two_norm_of_action_error():
@@ -224,11 +221,9 @@ def test_diffusion_needs_step_major_inputs():
 
 
 def test_configs_round_trip_and_validate():
-    for cfg in (MLPConfig(dropout=0.1), TINY_DP, paper_config("diffusion", "metaworld-assembly").policy):
+    for cfg in (MLPConfig(dropout=0.1), TINY_DP, DiffusionConfig(chunk=10, attn_dropout=0.3)):
         assert config_from_dict(config_to_dict(cfg)) == cfg
     assert isinstance(make_policy(TINY_DP, 8, 2), DiffusionPolicy)
-    mw = paper_config("diffusion", "metaworld-pickplace")
-    assert (mw.policy.chunk, mw.policy.n_action_steps, mw.policy.attn_dropout, mw.batch_size) == (10, 8, 0.3, 256)
     with pytest.raises(ValueError, match="n_action_steps"):
         DiffusionConfig(chunk=4, n_action_steps=8)
     # Execution starts at chunk entry history - 1, so 8 of 8 do not fit with two observations.
@@ -241,8 +236,6 @@ def test_configs_round_trip_and_validate():
         config_from_dict({"type": "vae"})
     with pytest.raises(ValueError, match="config"):
         make_policy("mlp", 3, 2)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="env"):
-        paper_config("mlp", "gym-pusht")
 
 
 # ---- EMA -----------------------------------------------------------------------------------

@@ -38,15 +38,16 @@ def task() -> RustPushTTask:
 
 def test_registry_gives_the_task_with_the_papers_numbers(task):
     assert isinstance(task, RustPushTTask) and isinstance(task, Task)
-    assert (task.name, task.default_lam, task.n_demos, task.n_eval_id, task.n_eval_ood) == (
+    spec = task.spec
+    assert (task.name, spec.default_lam, spec.n_demos, spec.n_eval_id, spec.n_eval_ood) == (
         "rust-pusht",
         150.0,
         200,
         100,
         400,
     )
-    assert task.horizon >= 300
-    assert task.params()["id_radii"] == [32.0, 180.0] and task.params()["horizon"] == task.horizon
+    assert spec.horizon >= 300
+    assert task.params()["id_radii"] == [32.0, 180.0] and task.params()["horizon"] == spec.horizon
 
 
 @pytest.mark.parametrize(("split", "radii"), [("id", (32.0, 180.0)), ("ood", (180.0, 534.0))])
@@ -162,7 +163,7 @@ def test_batch_env_starts_from_the_given_inits_and_reports_distance(task):
         np.testing.assert_allclose(info["initial_distance"], d, atol=1e-6)
         assert info["is_success"].dtype == bool and not info["is_success"].any()
         # Stepping on after the horizon keeps every env in its episode (no auto-reset).
-        for _ in range(task.horizon + 5):
+        for _ in range(task.spec.horizon + 5):
             obs, reward, info = env.step(obs.ee[:, :2])
         np.testing.assert_allclose(info["distance"], d, atol=1e-6)
         # Reset goes back to the same starts.
@@ -181,14 +182,14 @@ def test_collect_demos_records_every_episode_with_its_success(task):
         np.testing.assert_array_equal(e.init, init)
         np.testing.assert_allclose(e.obs.entities[0, 0], init, atol=1e-9)
         np.testing.assert_allclose(e.obs.ee[0], [750.0, 750.0, 0.0])
-        assert 1 <= len(e) <= task.horizon and e.actions.shape == (len(e), 2) and e.rewards.shape == (len(e),)
+        assert 1 <= len(e) <= task.spec.horizon and e.actions.shape == (len(e), 2) and e.rewards.shape == (len(e),)
         # An episode goes on DEMO_TAIL steps after its first success (the first reward within 20 px).
         first = e.meta["first_success_step"]
         if first >= 0:
             assert np.all(-e.rewards[:first] > 20.0) and -e.rewards[first] <= 20.0
-            assert len(e) == min(first + 1 + DEMO_TAIL, task.horizon)
+            assert len(e) == min(first + 1 + DEMO_TAIL, task.spec.horizon)
         else:
-            assert len(e) == task.horizon
+            assert len(e) == task.spec.horizon
         assert e.success == (-e.rewards[-1] <= 20.0)
     assert np.mean([e.success for e in episodes]) >= 0.75
     # The obs at step t+1 is the result of action t: the agent moves toward the command.

@@ -20,11 +20,15 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import get_args
 
 import numpy as np
 
 from pst import __version__
+from pst.data.interop import add_export_command, add_import_command
+from pst.deploy import add_serve_command
 from pst.tasks import TASK_NAMES
+from pst.transforms.problem_space import Kind
 
 DEBUG_ENV = "PST_DEBUG"
 """Set to 1 to see the traceback of an error (as `--debug` does)."""
@@ -61,24 +65,21 @@ def _add_collect(subparsers: argparse._SubParsersAction) -> None:
         "episode (successful or not; success is recorded) to an MCAP dataset.",
     )
     p.add_argument("--env", required=True, choices=TASK_NAMES, help="the task to collect demonstrations for")
-    p.add_argument(
-        "--demos", type=int, default=None, help="number of episodes (default: the task's, 200 for rust-pusht)"
-    )
+    p.add_argument("--demos", type=int, default=None, help="number of episodes (default: the task's paper count)")
     p.add_argument("--out", type=Path, required=True, help="the dataset file to write (.mcap); replaced atomically")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the initial states and of the expert (default: 0)")
     p.set_defaults(run=_run_collect)
 
 
 def _run_collect(args: argparse.Namespace) -> int:
-    from pst.data.demos import collect_demos
     from pst.tasks import get_task
 
     task = get_task(args.env)
-    n = task.n_demos if args.demos is None else args.demos
+    n = task.spec.n_demos if args.demos is None else args.demos
     if n < 1:
         raise UsageError(f"--demos: expected at least 1, got {n}")
     _writable("--out", args.out)
-    episodes = collect_demos(task, n, args.seed, args.out)
+    episodes = task.record_demos(n, args.seed, args.out)
     path = Path(args.out)
     lengths = np.array([len(e) for e in episodes])
     successes = np.array([e.success for e in episodes])
@@ -204,7 +205,7 @@ def _run_info(args: argparse.Namespace) -> int:
 def _task_lam(task: str) -> tuple[float, ...]:
     from pst.tasks import get_task
 
-    return (float(get_task(task).default_lam),) if task in TASK_NAMES else ()
+    return (get_task(task).spec.default_lam,) if task in TASK_NAMES else ()
 
 
 def _print_locality(episodes, layout, lams: tuple[float, ...]) -> None:
@@ -330,11 +331,8 @@ def _run_lambda(args: argparse.Namespace) -> int:
     return 0
 
 
-def _spaces(text: str) -> tuple[str, ...]:
-    from typing import get_args
-
-    from pst.transforms.problem_space import Kind
-
+def space_names(text: str) -> tuple[str, ...]:
+    """A `--spaces` argument (here and in train.py): distinct problem-space kinds, comma-separated."""
     names = tuple(x.strip() for x in text.split(",") if x.strip())
     known = get_args(Kind)
     if not names or any(n not in known for n in names) or len(set(names)) != len(names):
@@ -368,10 +366,10 @@ def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("dataset", type=Path, help="the dataset file (.mcap)")
     p.add_argument(
         "--spaces",
-        type=_spaces,
-        default=("P", "T1", "T2"),
-        metavar="P,T1,T2",
-        help="problem spaces to compare (default: P,T1,T2)",
+        type=space_names,
+        default=get_args(Kind),
+        metavar=",".join(get_args(Kind)),
+        help=f"problem spaces to compare (default: {','.join(get_args(Kind))})",
     )
     p.add_argument(
         "--lam",
@@ -441,8 +439,8 @@ def _run_coverage(args: argparse.Namespace) -> int:
         if sets.task != task.name:
             raise UsageError(f"--eval-sets: {args.eval_sets} holds starts of {sets.task}, not of {task.name}")
     else:
-        sets = make_eval_sets(task, task.n_eval_id, task.n_eval_ood, args.eval_seed)
-    lams = args.lam if args.lam is not None else (float(task.default_lam),)
+        sets = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, args.eval_seed)
+    lams = args.lam if args.lam is not None else (task.spec.default_lam,)
     auto = None
     if "auto" in lams:
         auto = choose_lam(episode_distances(data.episodes, layout.entities, layout.targets)).lam
@@ -498,6 +496,9 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     _add_info,
     _add_lambda,
     _add_coverage,
+    add_serve_command,
+    add_import_command,
+    add_export_command,
 )
 
 

@@ -22,7 +22,7 @@ import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 
@@ -31,53 +31,26 @@ from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
 from pst.tasks.base import Task
-from pst.train.config import TrainConfig, paper_config
+from pst.tasks.spec import QuickProfile
+from pst.train.config import PolicyType, TrainConfig, paper_config
+from pst.transforms.problem_space import Kind
 
 if TYPE_CHECKING:
     from pst.transforms.problem_space import ProblemSpace
 
 Profile = Literal["default", "paper"]
-PolicyKind = Literal["mlp", "diffusion"]
+"""`default`: the quick profile (`QUICK`, or the task's own); `paper`: the paper's recipe."""
 Device = Literal["auto", "cpu", "cuda"]
-SpaceKind = Literal["P", "T1", "T2"]
-SPACES: tuple[SpaceKind, ...] = ("P", "T1", "T2")
-POLICIES: tuple[PolicyKind, ...] = ("mlp", "diffusion")
-PROFILES: tuple[Profile, ...] = ("default", "paper")
+SPACES: tuple[Kind, ...] = get_args(Kind)
+POLICIES: tuple[PolicyType, ...] = get_args(PolicyType)
+PROFILES: tuple[Profile, ...] = get_args(Profile)
+DEVICES: tuple[Device, ...] = get_args(Device)
 
 AUTO_LAM = "auto"
 """`--lam auto`: T2's λ chosen from the run's own demonstrations before anything is trained
 (`resolve_lam`, `pst.transforms.locality.choose_lam`), never from an evaluation set."""
 
-PAPER_SEEDS = {"mlp": 8, "diffusion": 5}
-"""Training seeds per problem space in the paper's experiments (appendix, task table)."""
-
-
-@dataclass(frozen=True)
-class QuickProfile:
-    """The `default` profile: small enough for a 2-core CPU, large enough to show the effect.
-
-    Every value not named here is the paper's (`pst.train.config.paper_config`).
-    """
-
-    epochs: int
-    batch_size: int
-    seeds: int
-    demos: int | None = None
-    """Demonstrations; None: the task's paper count."""
-    eval_id: int | None = None
-    """ID evaluation starts; None: the task's paper count (so for `eval_ood`)."""
-    eval_ood: int | None = None
-    policy: dict[str, Any] = dataclasses.field(default_factory=dict)
-    """Fields of the policy config that differ from the paper's, e.g. a smaller network."""
-    precision: str = "fp32"
-    """`TrainConfig.precision` of the profile."""
-    checkpoint_every: int | None = None
-    """Epochs between checkpoints; None: the paper configuration's."""
-    workers: int = 1
-    """Trainings run at once on a CPU, each in a process of `cores // workers` torch threads."""
-
-
-QUICK: dict[PolicyKind, QuickProfile] = {
+QUICK: dict[PolicyType, QuickProfile] = {
     "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3),
     # The paper's 9 M-parameter transformer at lr 1e-4 with noise prediction learns nothing in
     # the few thousand optimiser steps a 2-core CPU affords (docs/RESULTS.md, "The Diffusion Policy
@@ -112,18 +85,7 @@ QUICK: dict[PolicyKind, QuickProfile] = {
         },
     ),
 }
-
-QUICK_TASK: dict[tuple[str, PolicyKind], QuickProfile] = {
-    # PushT's 200 demonstrations are 11.4 k samples: 90 epochs are 4050 optimiser steps, ~70 s
-    # per training on 2 cores; the whole job took 11 min 16 s. P needs them most: its ID reward
-    # went from -53 to -44 px (3 seeds) against 60 epochs, while T1's and T2's had levelled off.
-    ("rust-pusht", "mlp"): QuickProfile(epochs=90, batch_size=256, seeds=3),
-    # Assembly's 200 demonstrations of ~150 steps are 30 k samples, 4x PickPlace's: 60 epochs took
-    # 2 s each on 2 cores (2 min per training, ~27 min for the job). 30 epochs are still 3600
-    # optimiser steps, twice what the quick profile gives PickPlace (1860).
-    ("metaworld-assembly", "mlp"): QuickProfile(epochs=30, batch_size=256, seeds=3),
-}
-"""Quick profiles of single tasks, in place of `QUICK[policy]` for `(env, policy)`."""
+"""The `default` profile of each policy class, for a task that names none of its own (`TaskSpec.quick`)."""
 
 
 @dataclass(frozen=True)
@@ -149,9 +111,9 @@ class RunConfig:
     """
 
     env: str
-    policy: PolicyKind
+    policy: PolicyType
     profile: Profile
-    spaces: tuple[SpaceKind, ...]
+    spaces: tuple[Kind, ...]
     lams: tuple[float | str, ...]
     seeds: tuple[int, ...]
     train: TrainConfig
@@ -171,21 +133,21 @@ class RunConfig:
         d["train"] = self.train.to_dict()
         return d
 
-    def jobs(self) -> list[tuple[SpaceKind, float | None, int]]:
+    def jobs(self) -> list[tuple[Kind, float | None, int]]:
         """`(space, lam, seed)` of every training, λ None outside T2."""
         if AUTO_LAM in self.lams:
             raise ValueError("lams: 'auto' is not resolved yet; resolve_lam replaces it with the demonstrations' λ")
         variants = [(s, lam) for s in self.spaces for lam in (self.lams if s == "T2" else (None,))]
         return [(s, lam, seed) for s, lam in variants for seed in self.seeds]
 
-    def tag(self, space: SpaceKind, lam: float | None) -> str:
+    def tag(self, space: Kind, lam: float | None) -> str:
         """Directory name of a space: `T2-lam150` when the run ablates λ, else the space."""
         return f"{space}-lam{lam:g}" if lam is not None and len(self.lams) > 1 else space
 
 
 def make_run_config(
     env: str = "rust-pusht",
-    policy: PolicyKind = "mlp",
+    policy: PolicyType = "mlp",
     profile: Profile = "default",
     *,
     spaces: tuple[str, ...] = SPACES,
@@ -204,7 +166,9 @@ def make_run_config(
     """Resolve a run from a profile and explicit overrides (None: the profile's value).
 
     `base` is the training configuration the profile starts from: by default the paper's for
-    `policy` on `env` (`pst.train.paper_config`); `task` defaults to `pst.tasks.get_task(env)`.
+    `policy` on the task (`pst.train.paper_config`); `task` defaults to `pst.tasks.get_task(env)`.
+    The `paper` profile takes the seeds and sizes of the task's paper recipe and spec; `default`
+    the task's own quick profile of `policy` (`TaskSpec.quick`), else the policy's (`QUICK`).
     """
     from pst.tasks import get_task
 
@@ -212,30 +176,34 @@ def make_run_config(
         raise ValueError(f"policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
     if profile not in PROFILES:
         raise ValueError(f"profile: expected one of {', '.join(PROFILES)}, got {profile!r}")
-    if device not in ("auto", "cpu", "cuda"):
-        raise ValueError(f"device: expected auto, cpu or cuda, got {device!r}")
+    if device not in DEVICES:
+        raise ValueError(f"device: expected one of {', '.join(DEVICES)}, got {device!r}")
     bad = [s for s in spaces if s not in SPACES]
     if bad or not spaces or len(set(spaces)) != len(spaces):
         raise ValueError(f"spaces: expected distinct names from {', '.join(SPACES)}, got {', '.join(spaces) or 'none'}")
     task = task if task is not None else get_task(env)
     if task.name != env:
         raise ValueError(f"task: named {task.name!r}, but env is {env!r}")
-    lams = tuple(x if x == AUTO_LAM else float(x) for x in lams) if lams else (float(task.default_lam),)
-    numbers = [x for x in lams if x != AUTO_LAM]
-    if any(not np.isfinite(x) or x <= 0 for x in numbers) or len(set(lams)) != len(lams):
-        raise ValueError(f"lam: expected distinct positive values or '{AUTO_LAM}', got {lams}")
+    spec = task.spec
+    lams = tuple(x if x == AUTO_LAM else float(x) for x in lams) if lams else (spec.default_lam,)
+    if len(set(lams)) != len(lams):
+        raise ValueError(f"lam: expected distinct values, got {lams}")
     if len(lams) > 1 and "T2" not in spaces:
         raise ValueError("lam: several λ values only make sense with T2 in --spaces")
 
-    train = base if base is not None else paper_config(policy, env)
+    train = base if base is not None else paper_config(policy, task)
     if train.policy.type != policy:
         raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
-    n_eval_id, n_eval_ood = task.n_eval_id, task.n_eval_ood
+    # T2 with each λ, built now: the problem space's own check of λ, before any work is done.
+    for lam in lams:
+        if lam != AUTO_LAM:
+            task.problem_space("T2", lam, train.policy.history, train.policy.chunk)
+    n_eval_id, n_eval_ood = spec.n_eval_id, spec.n_eval_ood
     n_workers = 1
     if profile == "paper":
-        n_seeds, n_demos = PAPER_SEEDS[policy], task.n_demos
+        n_seeds, n_demos = spec.paper[policy].seeds, spec.n_demos
     else:
-        quick = QUICK_TASK.get((env, policy), QUICK[policy])
+        quick = spec.quick.get(policy, QUICK[policy])
         train = dataclasses.replace(
             train,
             epochs=quick.epochs,
@@ -244,7 +212,7 @@ def make_run_config(
             checkpoint_every=quick.checkpoint_every or train.checkpoint_every,
             policy=dataclasses.replace(train.policy, **quick.policy),
         )
-        n_seeds, n_demos, n_workers = quick.seeds, quick.demos or task.n_demos, quick.workers
+        n_seeds, n_demos, n_workers = quick.seeds, quick.demos or spec.n_demos, quick.workers
         n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
     if epochs is not None:
         train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
@@ -291,12 +259,11 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
     raises ValueError.
     """
     from pst.data.dataset import DatasetError
-    from pst.data.demos import collect_demos, load_demos
 
     path = dataset_path(cfg)
     if path.exists():
         try:
-            episodes = load_demos(task, cfg.demos, cfg.demo_seed, path)
+            episodes = task.load_demos(cfg.demos, cfg.demo_seed, path)
         except DatasetError as err:
             raise DatasetError(
                 f"{err}; it is a cached dataset: delete it to collect the demonstrations again"
@@ -304,7 +271,7 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
         log(f"collect: reusing {len(episodes)} demonstrations from {path}")
         return episodes
     log(f"collect: {cfg.demos} expert demonstrations (seed {cfg.demo_seed}) -> {path}")
-    return collect_demos(task, cfg.demos, cfg.demo_seed, path)
+    return task.record_demos(cfg.demos, cfg.demo_seed, path)
 
 
 def resolve_lam(cfg: RunConfig, episodes: list, task: Task) -> tuple[RunConfig, dict[str, Any] | None]:
@@ -321,8 +288,8 @@ def resolve_lam(cfg: RunConfig, episodes: list, task: Task) -> tuple[RunConfig, 
     lams = tuple(dict.fromkeys(choice.lam if x == AUTO_LAM else x for x in cfg.lams))
     record = {
         **choice.to_dict(),
-        "task_lam": float(task.default_lam),
-        "clipped_at_task_lam": {n: float(v) for n, v in zip(dist.names, dist.beyond(float(task.default_lam)))},
+        "task_lam": task.spec.default_lam,
+        "clipped_at_task_lam": {n: float(v) for n, v in zip(dist.names, dist.beyond(task.spec.default_lam))},
     }
     return dataclasses.replace(cfg, lams=lams, auto_lam=choice.lam), record
 
@@ -352,7 +319,7 @@ def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: st
     agent = Agent.from_checkpoint(checkpoint, device=device, seed=seed)
     env = task.make_batch_env(sets.inits)
     try:
-        return rollout(agent, env, task.horizon, progress=True)
+        return rollout(agent, env, task.spec.horizon, progress=True)
     finally:
         env.close()
 

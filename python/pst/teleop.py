@@ -139,7 +139,7 @@ def teleop(
     task = get_task(config.env)
     source = pygame.event.get if events is None else events
     _open_display(live=events is None)
-    env = gymnasium.make("pst/RustPushT-v0", render_mode="rgb_array", horizon=task.horizon)
+    env = gymnasium.make("pst/RustPushT-v0", render_mode="rgb_array", horizon=task.spec.horizon)
     pygame.font.init()
     try:
         screen = pygame.display.set_mode((config.window, config.window))
@@ -187,7 +187,7 @@ def teleop(
                 recorder.rewards.append(float(reward))
                 recorder.success = bool(info["is_success"])
                 frame = env.render()
-                if recorder.success or terminated or truncated or len(recorder.actions) >= task.horizon:
+                if recorder.success or terminated or truncated or len(recorder.actions) >= task.spec.horizon:
                     phase = "deciding"
             _draw(screen, font, frame, phase, len(recorder.actions), len(kept), finished, recorder)
             if config.fps > 0:

@@ -1,1 +1,1 @@
-"""Demonstration data: `Episode`, MCAP datasets (`dataset`), cached expert demonstrations (`demos`) and training windows (`windows`)."""
+"""Demonstration data: `Episode`, MCAP datasets (`dataset`) and training windows (`windows`); a task records and reloads its demonstrations (`pst.tasks.Task.record_demos`, `load_demos`)."""

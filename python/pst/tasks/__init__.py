@@ -1,11 +1,13 @@
 """The registry of tasks, one per `--env` name; modules load lazily so that, say,
-PushT works without importing MuJoCo."""
+PushT works without importing MuJoCo. A new task is one module here (its `Task` subclass)
+and one entry in `_TASKS`."""
 
 from __future__ import annotations
 
 import importlib
 
-from pst.tasks.base import BatchEnv, Split, Task
+from pst.tasks.base import BatchEnv, Task
+from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 
 _TASKS = {
     "rust-pusht": "pst.tasks.pusht:RustPushTTask",
@@ -24,4 +26,13 @@ def get_task(name: str) -> Task:
     return getattr(importlib.import_module(module), cls)()
 
 
-__all__ = ["BatchEnv", "Split", "Task", "TASK_NAMES", "get_task"]
+__all__ = [
+    "BatchEnv",
+    "PaperRecipe",
+    "QuickProfile",
+    "SpaceTemplate",
+    "Task",
+    "TaskSpec",
+    "TASK_NAMES",
+    "get_task",
+]

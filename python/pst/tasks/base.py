@@ -3,20 +3,25 @@
 from __future__ import annotations
 
 import abc
-from typing import TYPE_CHECKING, Literal, Protocol
+import json
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
+from pst.data.dataset import read_dataset, write_dataset
+from pst.tasks.spec import TaskSpec
 from pst.transforms.observation import Observation
+from pst.transforms.problem_space import ProblemSpace
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from pst.data.dataset import Layout
     from pst.data.episode import Episode
-    from pst.transforms import ProblemSpace
-
-Split = Literal["id", "ood"]
+    from pst.envs.splits import Split
+    from pst.transforms.problem_space import Kind
 
 
 class BatchEnv(Protocol):
@@ -35,34 +40,83 @@ class BatchEnv(Protocol):
 
 
 class Task(abc.ABC):
-    """Everything the pipeline needs to know about one `--env`."""
+    """Everything the pipeline needs to know about one `--env`: what it declares (`name`,
+    `layout`, `spec`) and what it does (the abstract methods). Adding a task is one subclass in
+    its own module, registered by name in `pst.tasks`."""
 
     name: str
     """The `--env` name, e.g. `rust-pusht`."""
-    horizon: int
-    """Env steps per evaluation episode."""
-    default_lam: float
-    """λ of T2, in the task's length unit."""
-    n_demos: int
-    n_eval_id: int
-    n_eval_ood: int
     layout: Layout
     """What each number of the task's episodes means (names, pose group, control period);
     recorded in its datasets."""
+    spec: TaskSpec
+    """Its sizes, T2's λ, its problem spaces' template and its training recipes."""
 
     def params(self) -> dict:
         """The task's parameters (JSON values), recorded in the metadata of its datasets."""
+        spec = self.spec
         return {
-            "horizon": self.horizon,
-            "default_lam": self.default_lam,
-            "n_demos": self.n_demos,
-            "n_eval_id": self.n_eval_id,
-            "n_eval_ood": self.n_eval_ood,
+            "horizon": spec.horizon,
+            "default_lam": spec.default_lam,
+            "n_demos": spec.n_demos,
+            "n_eval_id": spec.n_eval_id,
+            "n_eval_ood": spec.n_eval_ood,
+            "action": spec.space.action,
         }
 
-    @abc.abstractmethod
-    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> ProblemSpace:
-        """The problem space `kind` (`P`, `T1`, `T2`) of this task for `T_X = history`, `T_A = chunk`."""
+    def problem_space(self, kind: Kind, lam: float | None, history: int, chunk: int) -> ProblemSpace:
+        """The problem space `kind` (`P`, `T1`, `T2`) of this task for `T_X = history`, `T_A = chunk`:
+        the spec's template with the layout's names. T2's λ is `lam` (the task's length unit), the
+        spec's `default_lam` when None; the other kinds take none, and ignore `lam`.
+        `ProblemSpace` checks the kind and λ."""
+        template = self.spec.space
+        return ProblemSpace(
+            kind=kind,
+            dim=template.dim,
+            frame=template.frame,
+            action=template.action,
+            entity_names=self.layout.entities,
+            target_names=self.layout.targets,
+            extra_names=self.layout.extras,
+            action_extra_names=template.action_extra_names,
+            lam=(self.spec.default_lam if lam is None else lam) if kind == "T2" else None,
+            history=history,
+            chunk=chunk,
+            rotation=template.rotation,
+        )
+
+    def record_demos(self, n: int, seed: int, path: str | os.PathLike[str]) -> list[Episode]:
+        """`collect_demos(n, seed)`, written atomically to the dataset `path` with the task's
+        layout and parameters."""
+        if n < 1:
+            raise ValueError(f"n: expected at least 1 demonstration, got {n}")
+        episodes = self.collect_demos(n, seed)
+        write_dataset(
+            path,
+            episodes,
+            layout=self.layout,
+            task=self.name,
+            params=self.params(),
+            seed=seed,
+            source="scripted expert",
+        )
+        return episodes
+
+    def load_demos(self, n: int, seed: int, path: str | os.PathLike[str]) -> list[Episode]:
+        """The demonstrations `record_demos(n, seed, path)` wrote: `path` must hold this task's
+        `n` episodes from `seed`, recorded with the task's parameters as they are now (a dataset
+        recorded before the task changed is refused, not reused)."""
+        data = read_dataset(path)
+        meta = data.metadata
+        found = (meta.task, len(data.episodes), meta.seed)
+        if found != (self.name, n, seed):
+            raise ValueError(f"path: {Path(path)} holds (task, demos, seed) = {found}, not {(self.name, n, seed)}")
+        if meta.params != json.loads(json.dumps(self.params())):
+            raise ValueError(
+                f"path: {Path(path)} was recorded with other task parameters ({meta.params}) than the task's now "
+                f"({self.params()}); delete it to collect again"
+            )
+        return data.episodes
 
     @abc.abstractmethod
     def sample_initial_states(self, split: Split, n: int, seed: int) -> np.ndarray:

@@ -23,24 +23,30 @@ import numpy as np
 
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
-from pst.tasks.base import BatchEnv, Split, Task
+from pst.envs.splits import Split, check_split
+from pst.tasks.base import BatchEnv, Task
+from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from pst.transforms import ProblemSpace
+    from pst.transforms.problem_space import Frame
 
 DEMO_TAIL = 20
 """Steps a demonstration goes on after its first success (then it ends): evaluation scores
 the last step, so the demonstrations show the object held at the goal, not only reached."""
 
 
+def _space(frame: Frame) -> SpaceTemplate:
+    """Both tasks' problem spaces: SE(3) with delta-position actions (the env's units: 1 moves
+    the hand's target 1 cm) and the gripper passed through; rot6d orientation features
+    (continuous over the tool's yaw)."""
+    return SpaceTemplate(dim=3, frame=frame, action="delta", rotation="rot6d", action_extra_names=("gripper",))
+
+
 class _MetaWorldTask(Task):
     """What the two tasks share; subclasses name the env module and the task's numbers."""
 
-    frame: str
-    entity: str
-    target: str
     id_low: np.ndarray
     id_high: np.ndarray
     ood_low: np.ndarray
@@ -73,31 +79,7 @@ class _MetaWorldTask(Task):
             "id_rectangle": [self.id_low.tolist(), self.id_high.tolist()],
             "ood_rectangle": [self.ood_low.tolist(), self.ood_high.tolist()],
             "demo_tail": DEMO_TAIL,
-            "action": "delta",
         }
-
-    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> ProblemSpace:
-        """P, T1 or T2 in SE(3) with delta-position actions (the env's units: 1 moves the hand's
-        target 1 cm) and rot6d orientation features (continuous over the tool's yaw); `lam`
-        (m) is used by T2 only, `default_lam` when None."""
-        from pst.transforms.problem_space import ProblemSpace
-
-        if kind not in ("P", "T1", "T2"):
-            raise ValueError(f"kind: expected 'P', 'T1' or 'T2', got {kind!r}")
-        return ProblemSpace(
-            kind=kind,  # type: ignore[arg-type]
-            dim=3,
-            frame=self.frame,  # type: ignore[arg-type]
-            action="delta",
-            entity_names=self.layout.entities,
-            target_names=self.layout.targets,
-            extra_names=self.layout.extras,
-            action_extra_names=("gripper",),
-            lam=(self.default_lam if lam is None else float(lam)) if kind == "T2" else None,
-            history=history,
-            chunk=chunk,
-            rotation="rot6d",
-        )
 
     def _draw(self, rng: np.random.Generator, split: Split, n: int) -> np.ndarray:
         low, high = (self.id_low, self.id_high) if split == "id" else (self.ood_low, self.ood_high)
@@ -109,8 +91,7 @@ class _MetaWorldTask(Task):
     def sample_initial_states(self, split: Split, n: int, seed: int) -> np.ndarray:
         """`(n, D_init)` starts of `split`, the same for the same seed (rejection sampling from
         the split's region)."""
-        if split not in ("id", "ood"):
-            raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
+        check_split(split)
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n: expected an int >= 0, got {n!r}")
         rng = np.random.default_rng(seed)
@@ -169,10 +150,10 @@ class _MetaWorldTask(Task):
         try:
             obs = env.reset()
             history, actions, rewards = [], [], []
-            length = np.full(n, self.horizon)
+            length = np.full(n, self.spec.horizon)
             first = np.full(n, -1)
-            with tqdm(total=self.horizon, desc=f"{self.name} expert", unit="step", leave=False) as bar:
-                for t in range(self.horizon):
+            with tqdm(total=self.spec.horizon, desc=f"{self.name} expert", unit="step", leave=False) as bar:
+                for t in range(self.spec.horizon):
                     action = expert(obs)
                     history.append(obs)
                     obs, reward, info = env.step(action)
@@ -180,7 +161,7 @@ class _MetaWorldTask(Task):
                     rewards.append(reward)
                     newly = info["is_success"] & (first < 0)
                     first[newly] = t
-                    length[newly] = np.minimum(t + 1 + DEMO_TAIL, self.horizon)
+                    length[newly] = np.minimum(t + 1 + DEMO_TAIL, self.spec.horizon)
                     bar.update()
                     bar.set_postfix(success=f"{(first >= 0).mean():.0%}")
                     if t + 1 >= length.max():
@@ -206,11 +187,6 @@ class PickPlaceTask(_MetaWorldTask):
     """`metaworld-pickplace`: bring the cube to the fixed goal 20 cm above the table."""
 
     name = "metaworld-pickplace"
-    default_lam = 0.1
-    n_demos = 100
-    n_eval_id = 100
-    n_eval_ood = 450
-    frame = "translation"
     layout = Layout(
         pose="SE3",
         entities=("cube",),
@@ -225,7 +201,21 @@ class PickPlaceTask(_MetaWorldTask):
         from pst.envs.metaworld import pickplace
 
         self._mod = pickplace
-        self.horizon = pickplace.HORIZON
+        self.spec = TaskSpec(
+            horizon=pickplace.HORIZON,
+            n_demos=100,
+            n_eval_id=100,
+            n_eval_ood=450,
+            default_lam=0.1,
+            # The hand keeps Meta-World's fixed orientation: the frame is its position.
+            space=_space("translation"),
+            paper={
+                "mlp": PaperRecipe(epochs=600, batch_size=512, seeds=8),
+                "diffusion": PaperRecipe(
+                    epochs=5010, batch_size=256, seeds=5, policy={"chunk": 10, "attn_dropout": 0.3}
+                ),
+            },
+        )
         self.id_low, self.id_high = pickplace.ID_LOW, pickplace.ID_HIGH
         self.ood_low, self.ood_high = pickplace.OOD_LOW, pickplace.OOD_HIGH
 
@@ -248,11 +238,6 @@ class AssemblyTask(_MetaWorldTask):
     """`metaworld-assembly`: pick the tool up by its handle and drop the ring over the peg."""
 
     name = "metaworld-assembly"
-    default_lam = 0.2
-    n_demos = 200
-    n_eval_id = 100
-    n_eval_ood = 450
-    frame = "yaw"
     layout = Layout(
         pose="SE3",
         entities=("tool",),
@@ -267,7 +252,27 @@ class AssemblyTask(_MetaWorldTask):
         from pst.envs.metaworld import assembly
 
         self._mod = assembly
-        self.horizon = assembly.HORIZON
+        self.spec = TaskSpec(
+            horizon=assembly.HORIZON,
+            n_demos=200,
+            n_eval_id=100,
+            n_eval_ood=450,
+            default_lam=0.2,
+            # The tool must be turned: the frame follows the hand's heading about world z.
+            space=_space("yaw"),
+            paper={
+                "mlp": PaperRecipe(epochs=600, batch_size=512, seeds=8),
+                "diffusion": PaperRecipe(
+                    epochs=1800, batch_size=256, seeds=5, policy={"chunk": 10, "attn_dropout": 0.3}
+                ),
+            },
+            quick={
+                # 200 demonstrations of ~150 steps are 30 k samples, 4x PickPlace's: 60 epochs took
+                # 2 s each on 2 cores (2 min per training, ~27 min for the job). 30 epochs are still
+                # 3600 optimiser steps, twice what the quick profile gives PickPlace (1860).
+                "mlp": QuickProfile(epochs=30, batch_size=256, seeds=3),
+            },
+        )
         self.id_low, self.id_high = assembly.ID_LOW, assembly.ID_HIGH
         self.ood_low, self.ood_high = assembly.OOD_LOW, assembly.OOD_HIGH
 

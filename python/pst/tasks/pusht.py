@@ -16,13 +16,14 @@ import numpy as np
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.envs import pusht as _pusht
-from pst.tasks.base import BatchEnv, Split, Task
+from pst.tasks.base import BatchEnv, Task
+from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 from pst.transforms.observation import Observation
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from pst.transforms import ProblemSpace
+    from pst.envs.splits import Split
 
 TARGET = np.array([750.0, 750.0])
 """The target, world px: the world's centre."""
@@ -72,11 +73,6 @@ class RustPushTTask(Task):
     """The `rust-pusht` task: the T must bring its keypoint to the target; final angle free."""
 
     name = "rust-pusht"
-    horizon = _pusht.HORIZON
-    default_lam = 150.0
-    n_demos = 200
-    n_eval_id = 100
-    n_eval_ood = 400
     layout = Layout(
         pose="SE2",
         entities=("block",),
@@ -85,6 +81,25 @@ class RustPushTTask(Task):
         actions=("x", "y"),
         init=("x", "y", "theta"),
         dt=0.1,
+    )
+    spec = TaskSpec(
+        horizon=_pusht.HORIZON,
+        n_demos=200,
+        n_eval_id=100,
+        n_eval_ood=400,
+        default_lam=150.0,
+        # The agent is a point mass: the frame is its position, the action its absolute position.
+        space=SpaceTemplate(dim=2, frame="translation", action="absolute"),
+        paper={
+            "mlp": PaperRecipe(epochs=1200, batch_size=1024, seeds=8),
+            "diffusion": PaperRecipe(epochs=5010, batch_size=256, seeds=5, policy={"chunk": 16, "attn_dropout": 0.01}),
+        },
+        quick={
+            # 200 demonstrations are 11.4 k samples: 90 epochs are 4050 optimiser steps, ~70 s per
+            # training on 2 cores; the whole job took 11 min 16 s. P needs them most: its ID reward
+            # went from -53 to -44 px (3 seeds) against 60 epochs, while T1's and T2's had levelled off.
+            "mlp": QuickProfile(epochs=90, batch_size=256, seeds=3),
+        },
     )
 
     observation = staticmethod(observation)
@@ -97,34 +112,12 @@ class RustPushTTask(Task):
             "id_radii": list(ID_RADII),
             "ood_radii": list(OOD_RADII),
             "success_distance": _pusht.SUCCESS_DISTANCE,
-            "action": "absolute",
             "demo_tail": DEMO_TAIL,
         }
-
-    def problem_space(self, kind: str, lam: float | None, history: int, chunk: int) -> ProblemSpace:
-        """P, T1 or T2 in SE(2) with the `translation` frame (the agent is a point mass) and
-        absolute position actions. `lam` (px) is used by T2 only, `default_lam` when None."""
-        from pst.transforms.problem_space import ProblemSpace
-
-        if kind not in ("P", "T1", "T2"):
-            raise ValueError(f"kind: expected 'P', 'T1' or 'T2', got {kind!r}")
-        return ProblemSpace(
-            kind=kind,  # type: ignore[arg-type]
-            dim=2,
-            frame="translation",
-            action="absolute",
-            entity_names=self.layout.entities,
-            target_names=self.layout.targets,
-            lam=(self.default_lam if lam is None else float(lam)) if kind == "T2" else None,
-            history=history,
-            chunk=chunk,
-        )
 
     def sample_initial_states(self, split: Split, n: int, seed: int) -> np.ndarray:
         """`(n, 3)` T poses from the env's own sampler (keypoint on the split's torus, uniform
         angle, poses overlapping the agent's start resampled); the same seed gives the same poses."""
-        if split not in ("id", "ood"):
-            raise ValueError(f"split: expected 'id' or 'ood', got {split!r}")
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
             raise ValueError(f"n: expected an int >= 0, got {n!r}")
         return np.asarray(_pusht.sample_initial_poses(split, int(n), int(seed)), dtype=np.float64)
@@ -172,11 +165,11 @@ class RustPushTTask(Task):
         expert = _pusht.PushTExpert(n, seed)
         obs, _ = env.reset(options={"block_pose": inits})
         observations, actions, rewards, successes = [obs], [], [], []
-        end = np.full(n, self.horizon)
+        end = np.full(n, self.spec.horizon)
         first = np.full(n, -1)
         try:
-            with tqdm(total=self.horizon, desc=f"{self.name} expert", unit="step", leave=False) as bar:
-                for t in range(self.horizon):
+            with tqdm(total=self.spec.horizon, desc=f"{self.name} expert", unit="step", leave=False) as bar:
+                for t in range(self.spec.horizon):
                     action = expert.act(obs)
                     obs, reward, _, _, info = env.step(action)
                     observations.append(obs)
@@ -185,7 +178,7 @@ class RustPushTTask(Task):
                     successes.append(np.asarray(info["is_success"], dtype=bool))
                     newly = successes[-1] & (first < 0)
                     first[newly] = t
-                    end[newly] = np.minimum(t + 1 + DEMO_TAIL, self.horizon)
+                    end[newly] = np.minimum(t + 1 + DEMO_TAIL, self.spec.horizon)
                     bar.update()
                     bar.set_postfix(success=f"{(first >= 0).mean():.0%}")
                     if (end <= t + 1).all():

@@ -1,14 +1,18 @@
-"""The training run's configuration, and the paper's per-task presets."""
+"""The training run's configuration, and the paper's from a task's recipe."""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
-from typing import Literal
+from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING, Literal, get_args
 
 from pst.device import PRECISIONS, Precision
 from pst.policies.config import DiffusionConfig, MLPConfig, PolicyConfig, config_from_dict
 
+if TYPE_CHECKING:
+    from pst.tasks.base import Task
+
 PolicyType = Literal["mlp", "diffusion"]
+"""The policy classes: MLP behavioural cloning, and the transformer Diffusion Policy."""
 
 
 @dataclass(frozen=True)
@@ -48,27 +52,14 @@ class TrainConfig:
         return cls(**fields)
 
 
-# The appendix tables of the paper, per task: (batch, epochs) of the MLP; (horizon, epochs,
-# attention dropout) of the Diffusion Policy. Every other value is the policy config's default.
-_MLP_PAPER = {"rust-pusht": (1024, 1200), "metaworld-pickplace": (512, 600), "metaworld-assembly": (512, 600)}
-_DP_PAPER = {
-    "rust-pusht": (16, 5010, 0.01),
-    "metaworld-pickplace": (10, 5010, 0.3),
-    "metaworld-assembly": (10, 1800, 0.3),
-}
-
-
-def paper_config(policy: PolicyType, env: str) -> TrainConfig:
-    """The paper's hyperparameters for `policy` on the task `env` (a `pst.tasks` name)."""
-    table = _MLP_PAPER if policy == "mlp" else _DP_PAPER if policy == "diffusion" else None
-    if table is None:
-        raise ValueError(f"policy: expected 'mlp' or 'diffusion', got {policy!r}")
-    if env not in table:
-        raise ValueError(f"env: the paper gives no {policy} hyperparameters for {env!r}; known: {', '.join(table)}")
-    if policy == "mlp":
-        batch, epochs = _MLP_PAPER[env]
-        return TrainConfig(policy=MLPConfig(), epochs=epochs, batch_size=batch)
-    horizon, epochs, attn_dropout = _DP_PAPER[env]
+def paper_config(policy: PolicyType, task: Task) -> TrainConfig:
+    """The paper's hyperparameters for `policy` on `task`: the task's recipe
+    (`TaskSpec.paper`) over the policy config's defaults."""
+    if policy not in get_args(PolicyType):
+        raise ValueError(f"policy: expected one of {', '.join(get_args(PolicyType))}, got {policy!r}")
+    if policy not in task.spec.paper:
+        raise ValueError(f"policy: the paper gives no {policy} hyperparameters for {task.name}")
+    recipe = task.spec.paper[policy]
     return TrainConfig(
-        policy=replace(DiffusionConfig(), chunk=horizon, attn_dropout=attn_dropout), epochs=epochs, batch_size=256
+        policy=config_from_dict({"type": policy, **recipe.policy}), epochs=recipe.epochs, batch_size=recipe.batch_size
     )
