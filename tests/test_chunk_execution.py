@@ -10,7 +10,7 @@ import torch
 from pst.data.episode import Episode
 from pst.data.windows import make_dataset
 from pst.eval.rollout import rollout
-from pst.policies import Normalizer, Policy
+from pst.policies import Normalizer, PolicyNetwork
 from pst.train import Agent
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
@@ -26,7 +26,7 @@ def hand_made_episode(length: int) -> Episode:
     return Episode(Observation(ee, block, goal, np.zeros((length, 0))), actions, np.zeros(length), block[0, 0], True)
 
 
-class OraclePolicy(Policy):
+class OraclePolicy(PolicyNetwork):
     """Answers each input row with the training target of the window that has that input."""
 
     def __init__(self, x: np.ndarray, y: np.ndarray, history: int, chunk: int):

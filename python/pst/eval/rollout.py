@@ -16,7 +16,8 @@ from pst.transforms.observation import Observation
 
 
 class Policy(Protocol):
-    """What a rollout needs from an agent (`pst.train.Agent` is one)."""
+    """What a rollout needs from a policy acting in the world (`pst.train.Agent` is one; a
+    `pst.policies.PolicyNetwork` alone is not: it works in normalised problem-space features)."""
 
     history: int
     """`T_X`: observations the policy reads per decision."""

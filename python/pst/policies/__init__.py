@@ -1,8 +1,8 @@
-"""Policies behind one interface (`Policy`), chosen by their config through `make_policy`."""
+"""Policy networks behind one interface (`PolicyNetwork`), chosen by their config through `make_policy`."""
 
 from __future__ import annotations
 
-from pst.policies.base import Batch, Policy
+from pst.policies.base import Batch, PolicyNetwork
 from pst.policies.config import (
     DiffusionConfig,
     LRSchedule,
@@ -15,10 +15,10 @@ from pst.policies.diffusion import DiffusionPolicy
 from pst.policies.mlp import MLPPolicy
 from pst.policies.normalizer import Normalizer, NormMode
 
-_POLICIES: dict[type, type[Policy]] = {MLPConfig: MLPPolicy, DiffusionConfig: DiffusionPolicy}
+_POLICIES: dict[type, type[PolicyNetwork]] = {MLPConfig: MLPPolicy, DiffusionConfig: DiffusionPolicy}
 
 
-def make_policy(config: PolicyConfig, d_in: int, d_out: int) -> Policy:
+def make_policy(config: PolicyConfig, d_in: int, d_out: int) -> PolicyNetwork:
     """The policy that `config` describes, for `D_in` input and `D_out` action features."""
     if type(config) not in _POLICIES:
         raise ValueError(
@@ -36,8 +36,8 @@ __all__ = [
     "MLPPolicy",
     "NormMode",
     "Normalizer",
-    "Policy",
     "PolicyConfig",
+    "PolicyNetwork",
     "config_from_dict",
     "config_to_dict",
     "make_policy",

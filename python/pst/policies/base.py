@@ -1,8 +1,8 @@
-"""The one interface every policy implements (LeRobot-like), in normalised space.
+"""The one interface every policy network implements (LeRobot-like), in normalised space.
 
-A policy never sees world-frame data nor raw features: the training loop hands it
-normalised problem-space inputs and targets, and the `Agent` wraps it with the
-normaliser and the problem space to act in the world.
+A policy network never sees world-frame data nor raw features: the training loop hands it
+normalised problem-space inputs and targets, and the `Agent` wraps it with the normaliser
+and the problem space to act in the world (as a `pst.eval.rollout.Policy`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ Batch = dict[str, torch.Tensor]
 """`x (B, D_in)` normalised inputs, `y (B, T_A, D_out)` normalised targets."""
 
 
-class Policy(nn.Module, abc.ABC):
+class PolicyNetwork(nn.Module, abc.ABC):
     """A network from `(B, D_in)` inputs to `(B, T_A, D_out)` action chunks."""
 
     def __init__(self, d_in: int, d_out: int, history: int, chunk: int):

@@ -11,12 +11,12 @@ import torch
 import torch.nn.functional as F
 from diffusers import DDIMScheduler, DDPMScheduler
 
-from pst.policies.base import Batch, Policy
+from pst.policies.base import Batch, PolicyNetwork
 from pst.policies.config import DiffusionConfig
 from pst.policies.transformer import TransformerForDiffusion
 
 
-class DiffusionPolicy(Policy):
+class DiffusionPolicy(PolicyNetwork):
     """Observation tokens come from the flat problem-space input `x (B, D_in)`: the problem
     space lays features out step-major (oldest step first), so `x.view(B, T_X, D_in / T_X)`
     gives one token per observation step."""

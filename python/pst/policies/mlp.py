@@ -5,11 +5,11 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from pst.policies.base import Batch, Policy
+from pst.policies.base import Batch, PolicyNetwork
 from pst.policies.config import MLPConfig
 
 
-class MLPPolicy(Policy):
+class MLPPolicy(PolicyNetwork):
     """`hidden_layers` x (Linear, ReLU, Dropout), then a linear head to the flat chunk.
 
     Loss: the 2-norm of the action error per predicted step, averaged over the batch

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from pst.device import autocast, resolve_device, resolve_precision
-from pst.policies import Normalizer, Policy, make_policy
+from pst.policies import Normalizer, PolicyNetwork, make_policy
 from pst.train.checkpoint import load_checkpoint
 from pst.train.config import TrainConfig
 from pst.transforms.observation import Observation
@@ -33,7 +33,7 @@ class Agent:
 
     def __init__(
         self,
-        policy: Policy,
+        policy: PolicyNetwork,
         x_norm: Normalizer,
         y_norm: Normalizer,
         space: ProblemSpace,
