@@ -14,10 +14,16 @@ Re-running a command with the same --out resumes it.
 from __future__ import annotations
 
 import argparse
+import inspect
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pst.pipeline import RunConfig
 
 
 def _csv(kind):
@@ -39,34 +45,50 @@ def _seeds(text: str) -> tuple[int, ...]:
     return values
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from pst.cli import lam_values
-    from pst.pipeline import POLICIES, PROFILES, SPACES
-    from pst.tasks import TASK_NAMES
+def _resolved(env: str, field: Callable[[RunConfig], object]) -> str:
+    """What `field` of a run on `env` resolves to in each profile and policy, e.g.
+    `default: mlp 90, diffusion 120; paper: mlp 1200, diffusion 5010`."""
+    from pst.pipeline import POLICIES, PROFILES, make_run_config
 
+    return "; ".join(
+        f"{profile}: " + ", ".join(f"{policy} {field(make_run_config(env, policy, profile))}" for policy in POLICIES)
+        for profile in PROFILES
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The options of `make_run_config`, their defaults and choices taken from it, its Literals
+    and, for the sizes, what they resolve to on the default task."""
+    from pst.cli import lam_values, space_names
+    from pst.pipeline import DEVICES, POLICIES, PROFILES, make_run_config
+    from pst.tasks import TASK_NAMES, get_task
+
+    default = {name: p.default for name, p in inspect.signature(make_run_config).parameters.items()}
+    env = default["env"]
+    spec = get_task(env).spec
     p = argparse.ArgumentParser(
         prog="train.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("--env", default="rust-pusht", choices=TASK_NAMES, help="the task (default: %(default)s)")
+    p.add_argument("--env", default=env, choices=TASK_NAMES, help="the task (default: %(default)s)")
     p.add_argument(
         "--policy",
-        default="mlp",
+        default=default["policy"],
         choices=POLICIES,
         help="MLP BC or transformer Diffusion Policy (default: %(default)s)",
     )
     p.add_argument(
         "--spaces",
-        type=_csv(str),
-        default=SPACES,
-        metavar="P,T1,T2",
-        help="problem spaces to train and compare (default: P,T1,T2)",
+        type=space_names,
+        default=default["spaces"],
+        metavar=",".join(default["spaces"]),
+        help=f"problem spaces to train and compare (default: {','.join(default['spaces'])})",
     )
     p.add_argument(
         "--lam",
         type=lam_values,
         default=None,
         metavar="λ[,λ...]",
-        help="T2's projection radius in the task's unit (default: the task's, PushT 150 px); "
+        help=f"T2's projection radius in the task's unit (default: the task's; on {env}, {spec.default_lam:g}); "
         "auto: chosen from the run's demonstrations before training (pst lambda); "
         "several values, e.g. auto,50,150,300, make a λ ablation",
     )
@@ -75,40 +97,51 @@ def build_parser() -> argparse.ArgumentParser:
         type=_seeds,
         default=None,
         metavar="N|S,S,...",
-        help="training seeds per space: a count N (seeds 0..N-1) or a list "
-        "(default: the profile's: quick MLP 3, paper MLP 8 / DP 5)",
+        help="training seeds per space: a count N (seeds 0..N-1) or a list (default: the profile's; "
+        f"on {env}, {_resolved(env, lambda c: len(c.seeds))})",
     )
-    p.add_argument("--epochs", type=int, default=None, help="training epochs (default: the profile's)")
+    p.add_argument(
+        "--epochs",
+        type=int,
+        default=None,
+        help=f"training epochs (default: the profile's; on {env}, {_resolved(env, lambda c: c.train.epochs)})",
+    )
     p.add_argument(
         "--device",
-        default="auto",
-        choices=("auto", "cpu", "cuda"),
+        default=default["device"],
+        choices=DEVICES,
         help="torch device; auto uses CUDA when available (default: %(default)s)",
     )
     p.add_argument(
         "--out",
         type=Path,
         default=None,
-        help="run directory (default: runs/<env>-<policy>-<time>); " "the same --out resumes a run",
+        help="run directory (default: runs/<env>-<policy>-<time>); the same --out resumes a run",
     )
     p.add_argument(
         "--profile",
-        default="default",
+        default=default["profile"],
         choices=PROFILES,
         help="default: a quick profile for a 2-core CPU; paper: the paper's hyperparameters, "
         "epochs and seed counts (default: %(default)s)",
     )
-    small = p.add_argument_group("run sizes (for small test runs; defaults: the task's paper values)")
-    small.add_argument("--demos", type=int, default=None, help="expert demonstrations to collect")
-    small.add_argument("--eval-id", type=int, default=None, help="ID evaluation starts (PushT: 100)")
-    small.add_argument("--eval-ood", type=int, default=None, help="OOD evaluation starts (PushT: 400)")
-    small.add_argument("--data-dir", default="data", help="cache of demonstration datasets (default: %(default)s)")
+    small = p.add_argument_group(
+        "run sizes (for small test runs; defaults: the task's paper counts, unless the profile names its own)"
+    )
+    small.add_argument(
+        "--demos", type=int, default=None, help=f"expert demonstrations to collect ({env}: {spec.n_demos})"
+    )
+    small.add_argument("--eval-id", type=int, default=None, help=f"ID evaluation starts ({env}: {spec.n_eval_id})")
+    small.add_argument("--eval-ood", type=int, default=None, help=f"OOD evaluation starts ({env}: {spec.n_eval_ood})")
+    small.add_argument(
+        "--data-dir", default=default["data_dir"], help="cache of demonstration datasets (default: %(default)s)"
+    )
     p.add_argument(
         "--workers",
         type=int,
         default=None,
-        help="trainings at once on a CPU, one process each (default: the profile's: MLP 1, "
-        "Diffusion Policy 2); always 1 on CUDA",
+        help="trainings at once on a CPU, one process each (default: the profile's; "
+        f"on {env}, {_resolved(env, lambda c: c.workers)}); always 1 on CUDA",
     )
     p.add_argument(
         "--debug", action="store_true", help="show the traceback of an error instead of one line (also: PST_DEBUG=1)"

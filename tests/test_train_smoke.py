@@ -77,3 +77,31 @@ def test_train_py_diffusion_smoke(tmp_path):
     out, stdout = _train(tmp_path, "--policy", "diffusion", "--spaces", "P,T2")
     results = _check_run(out, stdout, "diffusion", ("P", "T2"))
     assert results["config"]["train"]["policy"]["type"] == "diffusion"
+
+
+def _train_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("train_main", ROOT / "train.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_train_py_defaults_and_help_are_the_configs():
+    from pst.pipeline import make_run_config
+
+    parser = _train_module().build_parser()
+    a = parser.parse_args([])
+    # No option given resolves to make_run_config's own defaults, field for field.
+    given = make_run_config(
+        a.env, a.policy, a.profile, spaces=a.spaces, device=a.device, data_dir=a.data_dir, lams=a.lam, seeds=a.seeds
+    )
+    assert given == make_run_config()
+    # --help states what the profiles resolve to on the default task, read from the configs.
+    text = " ".join(parser.format_help().split())
+    for profile in ("default", "paper"):
+        mlp, dp = (make_run_config(a.env, policy, profile) for policy in ("mlp", "diffusion"))
+        assert f"{profile}: mlp {mlp.train.epochs}, diffusion {dp.train.epochs}" in text
+        assert f"{profile}: mlp {mlp.workers}, diffusion {dp.workers}" in text
+    assert f"({a.env}: {make_run_config().eval_ood})" in text
