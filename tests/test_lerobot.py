@@ -1,0 +1,217 @@
+"""LeRobotDataset v2.1 export and import (`pst.data.lerobot`, `pst export/import lerobot`): the
+folder has LeRobot's layout and columns, and a round trip gives back every episode and step
+bit for bit, metadata included; a LeRobot dataset that pst did not write imports by its names."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from pst.cli import main
+from pst.data.dataset import Layout, read_dataset, write_dataset
+from pst.data.episode import Episode
+from pst.data.lerobot import LeRobotFormatError, export_lerobot, import_lerobot
+from pst.transforms.observation import Observation
+
+SE3 = Layout(
+    pose="SE3",
+    entities=("cube", "peg"),
+    targets=("goal",),
+    extras=("gripper",),
+    actions=("x", "y", "z", "gripper"),
+    init=("x", "y", "z"),
+    dt=0.0125,
+)
+
+
+def _episodes(layout: Layout, lengths=(5, 1, 7), seed=0) -> list[Episode]:
+    rng = np.random.default_rng(seed)
+    P, Q = layout.pose_dim, layout.point_dim
+    K, F, E = len(layout.entities), len(layout.targets), len(layout.extras)
+    out = []
+    for i, T in enumerate(lengths):
+
+        def poses(*lead):
+            p = rng.normal(size=(*lead, P))
+            if P == 7:
+                p[..., 3:] /= np.linalg.norm(p[..., 3:], axis=-1, keepdims=True)
+            return p
+
+        obs = Observation(poses(T), poses(T, K), rng.normal(size=(T, F, Q)), rng.normal(size=(T, E)))
+        actions = rng.normal(size=(T, len(layout.actions)))
+        # Values a float32 or a decimal round trip would change.
+        actions[0, 0], obs.ee[0, 0] = 0.1 + 0.2, -0.0
+        out.append(
+            Episode(obs, actions, rng.normal(size=T), rng.normal(size=len(layout.init)), i % 2 == 0, {"index": i})
+        )
+    return out
+
+
+def _write(path, layout: Layout, episodes) -> None:
+    write_dataset(
+        path, episodes, layout=layout, task="real-arm", params={"table_height": 0.8}, seed=None, source="teleop"
+    )
+
+
+def _assert_same(a, b) -> None:
+    assert a.metadata.layout == b.metadata.layout
+    for key in ("task", "params", "seed", "source"):
+        assert getattr(a.metadata, key) == getattr(b.metadata, key)
+    assert len(a.episodes) == len(b.episodes)
+    for x, y in zip(a.episodes, b.episodes):
+        for field in ("ee", "entities", "targets", "extras"):
+            got, want = getattr(x.obs, field), getattr(y.obs, field)
+            assert got.shape == want.shape and got.tobytes() == want.tobytes(), field
+        for field in ("actions", "rewards", "init"):
+            got, want = getattr(x, field), getattr(y, field)
+            assert got.shape == want.shape and got.tobytes() == want.tobytes(), field
+        assert (x.success, x.meta) == (y.success, y.meta)
+
+
+def test_round_trip_is_exact(tmp_path):
+    source = tmp_path / "arm.mcap"
+    _write(source, SE3, _episodes(SE3))
+    data = read_dataset(source)
+    export_lerobot(source, tmp_path / "lerobot")
+    _assert_same(import_lerobot(tmp_path / "lerobot"), data)
+
+
+def test_export_has_lerobots_v21_layout(tmp_path):
+    source = tmp_path / "arm.mcap"
+    episodes = _episodes(SE3, lengths=(4, 3))
+    _write(source, SE3, episodes)
+    out = export_lerobot(source, tmp_path / "lerobot")
+    info = json.loads((out / "meta/info.json").read_text())
+    assert info["codebase_version"] == "v2.1" and info["fps"] == 80
+    assert (info["total_episodes"], info["total_frames"], info["total_tasks"]) == (2, 7, 1)
+    features = info["features"]
+    assert features["observation.state"]["names"] == [
+        "ee.x",
+        "ee.y",
+        "ee.z",
+        "ee.qw",
+        "ee.qx",
+        "ee.qy",
+        "ee.qz",
+        "gripper",
+    ]
+    assert features["observation.environment_state"]["shape"] == [2 * 7 + 3]
+    assert features["observation.environment_state"]["names"][7:10] == ["peg.x", "peg.y", "peg.z"]
+    assert features["observation.environment_state"]["names"][-3:] == ["goal.x", "goal.y", "goal.z"]
+    assert [json.loads(line)["length"] for line in (out / "meta/episodes.jsonl").read_text().splitlines()] == [4, 3]
+    assert json.loads((out / "meta/tasks.jsonl").read_text()) == {"task_index": 0, "task": "real-arm"}
+    stats = [json.loads(line) for line in (out / "meta/episodes_stats.jsonl").read_text().splitlines()]
+    assert stats[1]["stats"]["action"]["max"] == episodes[1].actions.max(axis=0).tolist()
+    table = pq.read_table(out / "data/chunk-000/episode_000001.parquet")
+    assert table.column("index").to_pylist() == [4, 5, 6] and table.column("frame_index").to_pylist() == [0, 1, 2]
+    assert table.column("next.done").to_pylist() == [False, False, True]
+    assert table.schema.field("action").type == pa.list_(pa.float64(), 4)
+    np.testing.assert_allclose(table.column("timestamp").to_numpy(), [0.0, 0.0125, 0.025])
+
+
+def test_cli_round_trip(tmp_path, capsys):
+    layout = Layout(
+        pose="SE2",
+        entities=("block",),
+        targets=("goal",),
+        extras=(),
+        actions=("x", "y"),
+        init=("x", "y", "theta"),
+        dt=0.1,
+    )
+    source = tmp_path / "pusht.mcap"
+    _write(source, layout, _episodes(layout))
+    assert main(["export", "lerobot", str(source), str(tmp_path / "lr")]) == 0
+    assert "3 episodes, 13 steps" in capsys.readouterr().out
+    assert main(["import", "lerobot", str(tmp_path / "lr"), "--out", str(tmp_path / "back.mcap")]) == 0
+    _assert_same(read_dataset(tmp_path / "back.mcap"), read_dataset(source))
+    # An existing, non-empty folder is never written into.
+    assert main(["export", "lerobot", str(source), str(tmp_path / "lr")]) == 2
+    assert "exists and is not an empty folder" in capsys.readouterr().err
+
+
+def test_a_foreign_lerobot_dataset_imports_by_its_names(tmp_path):
+    """A folder as LeRobot writes it (float32, no pst key, scalar next.success), pst's names."""
+    (tmp_path / "meta").mkdir()
+    (tmp_path / "data/chunk-000").mkdir(parents=True)
+    info = {
+        "codebase_version": "v2.0",
+        "fps": 10,
+        "chunks_size": 1000,
+        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+        "features": {
+            "observation.state": {"dtype": "float32", "shape": [3], "names": ["ee.x", "ee.y", "ee.theta"]},
+            "observation.environment_state": {
+                "dtype": "float32",
+                "shape": [5],
+                "names": ["block.x", "block.y", "block.theta", "goal.x", "goal.y"],
+            },
+            "action": {"dtype": "float32", "shape": [2], "names": ["x", "y"]},
+        },
+    }
+    (tmp_path / "meta/info.json").write_text(json.dumps(info))
+    (tmp_path / "meta/episodes.jsonl").write_text(json.dumps({"episode_index": 0, "tasks": ["push"], "length": 2}))
+    (tmp_path / "meta/tasks.jsonl").write_text(json.dumps({"task_index": 0, "task": "push the T"}))
+    f32 = pa.list_(pa.float32(), 3)
+    table = pa.table(
+        {
+            "observation.state": pa.array([[1.5, 2.5, 0.25], [1.75, 2.5, 0.5]], type=f32),
+            "observation.environment_state": pa.array([[3, 4, 0.5, 7, 8]] * 2, type=pa.list_(pa.float32(), 5)),
+            "action": pa.array([[1, 2], [3, 4]], type=pa.list_(pa.float32(), 2)),
+            "frame_index": pa.array([0, 1], type=pa.int64()),
+            "next.success": pa.array([False, True]),
+        }
+    )
+    pq.write_table(table, tmp_path / "data/chunk-000/episode_000000.parquet")
+    data = import_lerobot(tmp_path)
+    m = data.metadata
+    assert (m.task, m.source, m.layout.dt, m.layout.entities, m.layout.targets) == (
+        "push the T",
+        "lerobot",
+        0.1,
+        ("block",),
+        ("goal",),
+    )
+    (episode,) = data.episodes
+    np.testing.assert_array_equal(episode.obs.ee, [[1.5, 2.5, 0.25], [1.75, 2.5, 0.5]])
+    np.testing.assert_array_equal(episode.obs.targets, [[[7, 8]], [[7, 8]]])
+    assert episode.success and episode.rewards.tolist() == [0.0, 0.0] and episode.init.shape == (0,)
+    write_dataset(
+        tmp_path / "x.mcap", data.episodes, layout=m.layout, task=m.task, params={}, seed=None, source=m.source
+    )
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (
+            lambda info: info.update(codebase_version="v3.0"),
+            "codebase_version 'v3.0'; pst reads LeRobotDataset v2.0 and v2.1",
+        ),
+        (lambda info: info["features"]["observation.state"].update(names=["motors"]), "must start with the EE pose"),
+        (lambda info: info["features"]["observation.state"].update(names=None), "has no list of names"),
+    ],
+)
+def test_refused_folders_name_the_file(tmp_path, edit, message):
+    layout = Layout(pose="SE2", entities=("block",), targets=(), extras=(), actions=("x", "y"), init=(), dt=0.1)
+    _write(tmp_path / "d.mcap", layout, _episodes(layout, lengths=(2,)))
+    out = export_lerobot(tmp_path / "d.mcap", tmp_path / "lr")
+    info = json.loads((out / "meta/info.json").read_text())
+    edit(info)
+    (out / "meta/info.json").write_text(json.dumps(info))
+    with pytest.raises(LeRobotFormatError, match=message) as err:
+        import_lerobot(out)
+    assert str(out / "meta/info.json") in str(err.value)
+
+
+def test_a_short_parquet_file_is_refused(tmp_path):
+    layout = Layout(pose="SE2", entities=(), targets=(), extras=(), actions=("x", "y"), init=(), dt=0.1)
+    _write(tmp_path / "d.mcap", layout, _episodes(layout, lengths=(3,)))
+    out = export_lerobot(tmp_path / "d.mcap", tmp_path / "lr")
+    path = out / "data/chunk-000/episode_000000.parquet"
+    pq.write_table(pq.read_table(path).slice(0, 2), path)
+    with pytest.raises(LeRobotFormatError, match="2 rows, but episodes.jsonl says 3"):
+        import_lerobot(out)
