@@ -7,6 +7,7 @@ report (results.json, report.md, figures) into one run directory.
     python train.py --env rust-pusht --profile paper # the paper's hyperparameters and seeds
     python train.py --spaces T2 --lam 50,100,150,300 # a λ ablation of T2
     python train.py --lam auto                       # T2's λ from the demonstrations (pst lambda)
+    python train.py --data my_demos.mcap             # your own dataset (teleop, ROS 2 bag, LeRobot)
 
 Re-running a command with the same --out resumes it.
 """
@@ -125,6 +126,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="default: a quick profile for a 2-core CPU; paper: the paper's hyperparameters, "
         "epochs and seed counts (default: %(default)s)",
     )
+    p.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        metavar="FILE.mcap",
+        help="train on this pst dataset (pst teleop, pst import) instead of collecting expert demonstrations; "
+        "its layout decides the problem spaces; evaluation runs when its task is a simulated one (--env "
+        "comes from the dataset), and is skipped otherwise",
+    )
     small = p.add_argument_group(
         "run sizes (for small test runs; defaults: the task's paper counts, unless the profile names its own)"
     )
@@ -155,6 +165,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from pst import pipeline
 
+    if args.data is not None and any(a == "--env" or a.startswith("--env=") for a in argv):
+        parser.error("--env: a --data run takes its task from the dataset")
+    if args.data is not None and not args.data.is_file():
+        parser.error(f"--data: {args.data} is not a file; give a pst dataset (.mcap)")
     try:
         cfg = pipeline.make_run_config(
             args.env,
@@ -170,12 +184,13 @@ def main(argv: list[str] | None = None) -> int:
             device=args.device,
             data_dir=args.data_dir,
             workers=args.workers,
+            data=None if args.data is None else str(args.data),
         )
     except ValueError as e:
         parser.error(str(e))
     from pst.cli import debug_requested, report_errors
 
-    out = args.out or Path("runs") / f"{args.env}-{args.policy}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out = args.out or Path("runs") / f"{cfg.env}-{args.policy}-{time.strftime('%Y%m%d-%H%M%S')}"
     command = shlex.join(["python", "train.py", *argv])
     print(f"run directory: {out}")
 
@@ -185,7 +200,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     # One line on stderr per mistake (exit 2) or failure (exit 1); --debug shows the traceback.
-    paths = {"--out": out, "--data-dir": args.data_dir}
+    paths = {"--out": out, "--data-dir": args.data_dir, "--data": args.data}
     return report_errors("train.py", work, paths=paths, debug=debug_requested(args.debug))
 
 

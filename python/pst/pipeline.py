@@ -30,6 +30,7 @@ from pst.eval.report import episode_records, summary, write_report
 from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
+from pst.policies.config import config_from_dict
 from pst.tasks.base import Task
 from pst.tasks.spec import QuickProfile
 from pst.train.config import PolicyType, TrainConfig, paper_config
@@ -108,6 +109,8 @@ class RunConfig:
         data_dir: where demonstration datasets are cached, shared across runs.
         workers: trainings run at once on a CPU (one process each); 1 on CUDA.
         auto_lam: the λ that `auto` resolved to; None when no λ was `auto`.
+        data: a pst dataset trained on in place of the task's expert demonstrations
+            (`train.py --data`), every episode of it; None: the demonstrations are collected.
     """
 
     env: str
@@ -127,6 +130,7 @@ class RunConfig:
     data_dir: str = "data"
     workers: int = 1
     auto_lam: float | None = None
+    data: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -162,6 +166,7 @@ def make_run_config(
     workers: int | None = None,
     task: Task | None = None,
     base: TrainConfig | None = None,
+    data: str | None = None,
 ) -> RunConfig:
     """Resolve a run from a profile and explicit overrides (None: the profile's value).
 
@@ -169,8 +174,21 @@ def make_run_config(
     `policy` on the task (`pst.train.paper_config`); `task` defaults to `pst.tasks.get_task(env)`.
     The `paper` profile takes the seeds and sizes of the task's paper recipe and spec; `default`
     the task's own quick profile of `policy` (`TaskSpec.quick`), else the policy's (`QUICK`).
+
+    `data` trains on that dataset: its task (`pst.tasks.recorded.dataset_task`) replaces `env`
+    and `task`, and every episode of it is a demonstration. A dataset of a task pst does not
+    simulate (a `RecordedTask`) takes the policy config's defaults and the default profile; the
+    paper has no recipe for it.
     """
     from pst.tasks import get_task
+    from pst.tasks.recorded import RecordedTask, dataset_task
+
+    n_data = None
+    if data is not None:
+        if demos is not None:
+            raise ValueError("demos: a --data run trains on every episode of its dataset")
+        task, dataset = dataset_task(data)
+        env, n_data = task.name, len(dataset.episodes)
 
     if policy not in POLICIES:
         raise ValueError(f"policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
@@ -191,6 +209,11 @@ def make_run_config(
     if len(lams) > 1 and "T2" not in spaces:
         raise ValueError("lam: several λ values only make sense with T2 in --spaces")
 
+    if base is None and isinstance(task, RecordedTask):
+        if profile == "paper":
+            raise ValueError(f"profile: the paper has no recipe for {task.name!r} (a recorded dataset); use 'default'")
+        # The profile below sets the epochs and batch size; the network is the policy config's default.
+        base = TrainConfig(policy=config_from_dict({"type": policy}), epochs=1, batch_size=1)
     train = base if base is not None else paper_config(policy, task)
     if train.policy.type != policy:
         raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
@@ -227,12 +250,13 @@ def make_run_config(
         lams=lams,
         seeds=seeds,
         train=train,
-        demos=demos if demos is not None else n_demos,
+        demos=n_data if n_data is not None else demos if demos is not None else n_demos,
         eval_id=eval_id if eval_id is not None else n_eval_id,
         eval_ood=eval_ood if eval_ood is not None else n_eval_ood,
         device=device,
         data_dir=data_dir,
         workers=workers if workers is not None else n_workers,
+        data=data,
     )
     for name in ("demos", "eval_id", "eval_ood", "workers"):
         if getattr(cfg, name) < 1:
@@ -248,7 +272,9 @@ def versions() -> dict[str, str]:
 
 
 def dataset_path(cfg: RunConfig) -> Path:
-    """Where the run's demonstrations are cached: `<data_dir>/<env>-<demos>-<demo_seed>.mcap`."""
+    """The run's demonstrations: its `data`, else their cache `<data_dir>/<env>-<demos>-<demo_seed>.mcap`."""
+    if cfg.data is not None:
+        return Path(cfg.data)
     return Path(cfg.data_dir) / f"{cfg.env}-{cfg.demos}-{cfg.demo_seed}.mcap"
 
 
@@ -256,11 +282,17 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
     """The run's expert demonstrations: read from the cache if there, else collected and cached.
 
     A cached file must come from the same task, count, seed and task parameters; anything else
-    raises ValueError.
+    raises ValueError. A run on `data` reads every episode of it.
     """
-    from pst.data.dataset import DatasetError
+    from pst.data.dataset import DatasetError, read_dataset
 
     path = dataset_path(cfg)
+    if cfg.data is not None:
+        data = read_dataset(path)
+        if (data.metadata.task, len(data.episodes)) != (cfg.env, cfg.demos):
+            raise ValueError(f"data: {path} no longer holds the {cfg.demos} {cfg.env} episodes this run was made with")
+        log(f"data: {len(data.episodes)} demonstrations ({data.metadata.source}) from {path}")
+        return data.episodes
     if path.exists():
         try:
             episodes = task.load_demos(cfg.demos, cfg.demo_seed, path)
@@ -436,14 +468,19 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
     """Run (or resume) the main job into the run directory `out`; returns the results.json payload.
 
     Phases: collect (or reuse) the demonstrations and the evaluation sets; train every
-    (space, λ, seed); evaluate each trained policy on the whole set; write the report.
+    (space, λ, seed); evaluate each trained policy on the whole set; write the report. A run on
+    a dataset of a task pst does not simulate (`RecordedTask`) trains and stops there: its
+    results.json lists the checkpoints and says why nothing was evaluated.
     """
     from tqdm.auto import tqdm
 
     from pst.device import resolve_device
     from pst.tasks import get_task
+    from pst.tasks.recorded import RecordedTask, dataset_task
 
-    task = task if task is not None else get_task(cfg.env)
+    if task is None:
+        task = dataset_task(cfg.data)[0] if cfg.data is not None else get_task(cfg.env)
+    simulated = not isinstance(task, RecordedTask)
     if task.name != cfg.env:
         raise ValueError(f"task: named {task.name!r}, but the run's env is {cfg.env!r}")
     run_dir = Path(out)
@@ -458,8 +495,9 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
     if lam_choice is not None:
         log(f"lam: auto -> {lam_choice['lam']:g}: {lam_choice['rule']} (the task's λ: {lam_choice['task_lam']:g})")
     _check_resumable(run_dir, cfg)
-    sets = load_or_make_eval_sets(run_dir / "eval_sets.npz", task, cfg.eval_id, cfg.eval_ood, cfg.eval_seed)
-    ood_distance = np.asarray(task.ood_distance(sets.inits), dtype=np.float64)
+    if simulated:
+        sets = load_or_make_eval_sets(run_dir / "eval_sets.npz", task, cfg.eval_id, cfg.eval_ood, cfg.eval_seed)
+        ood_distance = np.asarray(task.ood_distance(sets.inits), dtype=np.float64)
     timings["collect"] = time.perf_counter() - t0
 
     jobs = [(space, lam, seed, cfg.tag(space, lam)) for space, lam, seed in cfg.jobs()]
@@ -484,6 +522,8 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
     workers = 1 if resolve_device(cfg.device).type == "cuda" else cfg.workers
     checkpoints = train_all(cfg.train, episodes, trainings, device=cfg.device, workers=workers, log=log)
     timings["train"] = time.perf_counter() - t0
+    if not simulated:
+        return _trained_only(cfg, run_dir, task, checkpoints, lam_choice, command, timings, log)
 
     t0 = time.perf_counter()
     for space_kind, lam, seed, tag in tqdm(todo, desc="evaluate", unit="policy", dynamic_ncols=True):
@@ -517,8 +557,58 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
     return results
 
 
+def _trained_only(
+    cfg: RunConfig,
+    run_dir: Path,
+    task: Task,
+    checkpoints: dict[tuple[str, int], Path],
+    lam_choice: dict[str, Any] | None,
+    command: str,
+    timings: dict[str, float],
+    log,
+) -> dict[str, Any]:
+    """results.json of a run that cannot be evaluated: the trainings and why there is no evaluation."""
+    from pst.tasks import TASK_NAMES
+
+    reason = (
+        f"evaluation skipped: the dataset's task {task.name!r} is not a simulated task pst knows "
+        f"({', '.join(TASK_NAMES)}); run the checkpoints on the robot (pst serve, pst.deploy.PolicyRunner)"
+    )
+    log(reason)
+    trainings = []
+    for (tag, seed), path in sorted(checkpoints.items()):
+        run = json.loads((path.parent / "run.json").read_text())
+        losses = run["losses"]
+        trainings.append(
+            {"tag": tag, "seed": seed, "checkpoint": str(path.relative_to(run_dir)), "final_loss": losses[-1]}
+        )
+    results: dict[str, Any] = {
+        "command": command,
+        "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
+        "seeds": list(cfg.seeds),
+        "versions": versions(),
+        "dataset": str(dataset_path(cfg)),
+        **({"lam_choice": lam_choice} if lam_choice is not None else {}),
+        "lam": task.spec.default_lam,
+        "evaluation": reason,
+        "trainings": trainings,
+        "timings": timings,
+    }
+    write_json_atomic(run_dir / "results.json", results)
+    return results
+
+
 def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
-    """A one-screen summary: ID and OOD mean final reward (± std across seeds) per space."""
+    """A one-screen summary: ID and OOD mean final reward (± std across seeds) per space; for
+    a run without evaluation, its checkpoints and final losses."""
+    if "summary" not in results:
+        lines = [f"{results['config']['policy']} on {results['config']['env']}: {results['evaluation']}"]
+        lines += [
+            f"  {t['tag']} seed {t['seed']}: final loss {t['final_loss']:.4g}, {t['checkpoint']}"
+            for t in results["trainings"]
+        ]
+        lines.append(f"results: {Path(run_dir) / 'results.json'}")
+        return "\n".join(lines)
     rows = results["summary"]
     width = max(len(r["label"]) for r in rows) + 2
     lines = [
