@@ -123,7 +123,7 @@ class _MetaWorldTask(Task):
         ax.add_patch(Rectangle(tuple(self.id_low), w, h, fill=False, edgecolor="red", linewidth=1.5))
 
     def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
-        """One env per row of `inits` in worker processes (pst.eval.parallel), reset to it."""
+        """One env per row of `inits` in worker processes (pst.envs.process_pool), reset to it."""
         from pst.envs.process_pool import ProcessBatchEnv
 
         inits = self._check_inits(inits)
