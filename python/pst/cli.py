@@ -1,5 +1,5 @@
-"""The `pst` command: `pst collect`, `pst teleop`, `pst info`, `pst lambda`, `pst coverage`
-(also `python -m pst`).
+"""The `pst` command: `pst collect`, `pst teleop`, `pst info`, `pst lambda`, `pst coverage`,
+`pst import`, `pst export`, `pst serve` (also `python -m pst`).
 
 Each subcommand is one `_add_<name>(subparsers)` function that declares its options and sets
 `run` to the function that executes it; adding a subcommand means adding one such function
