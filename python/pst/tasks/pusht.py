@@ -25,11 +25,12 @@ if TYPE_CHECKING:
 
     from pst.envs.splits import Split
 
-TARGET = np.array([750.0, 750.0])
+# The env's numbers, which are the Rust crate's (pst.envs.pusht reads them from the extension).
+TARGET = np.array(_pusht.TARGET)
 """The target, world px: the world's centre."""
-ID_RADII = (32.0, 180.0)
+ID_RADII = _pusht.ID_RADII
 """In-distribution keypoint distance from the target, px."""
-OOD_RADII = (180.0, 534.0)
+OOD_RADII = _pusht.OOD_RADII
 """Out-of-distribution keypoint distance from the target, px."""
 DEMO_TAIL = 20
 """Steps a demonstration goes on after its first success (then it ends): evaluation scores the
