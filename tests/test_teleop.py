@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterator
 
 import numpy as np
@@ -79,7 +80,7 @@ def test_horizon_ends_an_episode_and_starts_are_seeded(tmp_path, monkeypatch):
 
     # A short horizon keeps the test fast; the env and the recorder both take it from the task.
     horizon = 12
-    monkeypatch.setattr(RustPushTTask, "horizon", horizon)
+    monkeypatch.setattr(RustPushTTask, "spec", dataclasses.replace(RustPushTTask.spec, horizon=horizon))
     frames = (
         [[move(150, 150)]]
         + [[]] * (horizon + 20)
