@@ -28,6 +28,7 @@ from pst import __version__
 from pst.data.interop import add_export_command, add_import_command
 from pst.deploy import add_serve_command
 from pst.tasks import TASK_NAMES
+from pst.transforms.locality import AUTO_LAM
 from pst.transforms.problem_space import Kind
 
 DEBUG_ENV = "PST_DEBUG"
@@ -344,11 +345,11 @@ def lam_values(text: str) -> tuple[float | str, ...]:
     """A `--lam` argument (here and in train.py): comma-separated positive radii, and `auto`
     (the demonstrations' λ, `pst lambda`) at most once among them."""
     parts = [x.strip() for x in text.split(",") if x.strip()]
-    if not parts or parts.count("auto") > 1:
+    if not parts or parts.count(AUTO_LAM) > 1:
         raise argparse.ArgumentTypeError(
             f"expected comma-separated positive radii and at most one 'auto', got {text!r}"
         )
-    return tuple(x if x == "auto" else _radii(x)[0] for x in parts)
+    return tuple(x if x == AUTO_LAM else _radii(x)[0] for x in parts)
 
 
 def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
@@ -442,9 +443,9 @@ def _run_coverage(args: argparse.Namespace) -> int:
         sets = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, args.eval_seed)
     lams = args.lam if args.lam is not None else (task.spec.default_lam,)
     auto = None
-    if "auto" in lams:
+    if AUTO_LAM in lams:
         auto = choose_lam(episode_distances(data.episodes, layout.entities, layout.targets)).lam
-        lams = tuple(auto if x == "auto" else x for x in lams)
+        lams = tuple(auto if x == AUTO_LAM else x for x in lams)
     lams = tuple(sorted(set(lams)))
     variants = [(s, lam) for s in args.spaces for lam in (lams if s == "T2" else (None,))]
     report = coverage(task, data.episodes, variants, sets, states=args.states, n_ood_bins=args.bins)

@@ -34,6 +34,7 @@ from pst.policies.config import config_from_dict
 from pst.tasks.base import Task
 from pst.tasks.spec import QuickProfile
 from pst.train.config import PolicyType, TrainConfig, paper_config
+from pst.transforms.locality import AUTO_LAM
 from pst.transforms.problem_space import Kind
 
 if TYPE_CHECKING:
@@ -47,9 +48,6 @@ POLICIES: tuple[PolicyType, ...] = get_args(PolicyType)
 PROFILES: tuple[Profile, ...] = get_args(Profile)
 DEVICES: tuple[Device, ...] = get_args(Device)
 
-AUTO_LAM = "auto"
-"""`--lam auto`: T2's λ chosen from the run's own demonstrations before anything is trained
-(`resolve_lam`, `pst.transforms.locality.choose_lam`), never from an evaluation set."""
 
 QUICK: dict[PolicyType, QuickProfile] = {
     "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3),

@@ -87,6 +87,10 @@ LAM_DIGITS = 3
 """`choose_lam` rounds λ up to this many significant digits (248 px, 0.413 m): a readable value
 for run directories and reports that clips no more than the unrounded quantile does."""
 
+AUTO_LAM = "auto"
+"""`--lam auto`: T2's λ chosen from the run's own demonstrations before anything is trained
+(`pst.pipeline.resolve_lam`, `choose_lam`), never from an evaluation set."""
+
 
 @dataclass(frozen=True)
 class LambdaChoice:
