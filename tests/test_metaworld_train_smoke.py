@@ -5,8 +5,6 @@ Measured 14 s (PickPlace) and 19 s (Assembly) on the shared 2 cores, so in the d
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,32 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("env", ["metaworld-pickplace", "metaworld-assembly"])
-def test_train_py_runs_end_to_end(tmp_path, env):
-    out = tmp_path / "run"
-    cmd = [
-        sys.executable,
-        str(ROOT / "train.py"),
-        "--env",
-        env,
-        "--out",
-        str(out),
-        "--device",
-        "cpu",
-        "--data-dir",
-        str(tmp_path / "data"),
-        "--demos",
-        "3",
-        "--eval-id",
-        "3",
-        "--eval-ood",
-        "5",
-        "--seeds",
-        "1",
-        "--epochs",
-        "1",
-    ]
-    done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=900)
-    assert done.returncode == 0, done.stderr[-4000:]
+def test_train_py_runs_end_to_end(tmp_path, train_py, env):
+    out, _ = train_py(env, timeout=900)
     results = json.loads((out / "results.json").read_text())
     assert results["config"]["env"] == env
     episodes = results["episodes"]

@@ -4,44 +4,12 @@ directory holds results.json with the documented keys, report.md and its figures
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from pst.eval.report import EPISODE_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _train(tmp_path: Path, *args: str) -> tuple[Path, str]:
-    out = tmp_path / "run"
-    cmd = [
-        sys.executable,
-        str(ROOT / "train.py"),
-        "--env",
-        "rust-pusht",
-        "--out",
-        str(out),
-        "--device",
-        "cpu",
-        "--data-dir",
-        str(tmp_path / "data"),
-        "--demos",
-        "3",
-        "--eval-id",
-        "3",
-        "--eval-ood",
-        "5",
-        "--seeds",
-        "1",
-        "--epochs",
-        "1",
-        *args,
-    ]
-    done = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600)
-    assert done.returncode == 0, done.stderr[-4000:]
-    return out, done.stdout
 
 
 def _check_run(out: Path, stdout: str, policy: str, spaces: tuple[str, ...]) -> dict:
@@ -67,14 +35,14 @@ def _check_run(out: Path, stdout: str, policy: str, spaces: tuple[str, ...]) -> 
     return results
 
 
-def test_train_py_mlp_smoke(tmp_path):
-    out, stdout = _train(tmp_path, "--policy", "mlp")
+def test_train_py_mlp_smoke(train_py):
+    out, stdout = train_py("rust-pusht", "--policy", "mlp")
     _check_run(out, stdout, "mlp", ("P", "T1", "T2"))
 
 
 @pytest.mark.slow
-def test_train_py_diffusion_smoke(tmp_path):
-    out, stdout = _train(tmp_path, "--policy", "diffusion", "--spaces", "P,T2")
+def test_train_py_diffusion_smoke(train_py):
+    out, stdout = train_py("rust-pusht", "--policy", "diffusion", "--spaces", "P,T2")
     results = _check_run(out, stdout, "diffusion", ("P", "T2"))
     assert results["config"]["train"]["policy"]["type"] == "diffusion"
 
