@@ -29,9 +29,9 @@ import numpy as np
 import torch
 from pst.data.dataset import read_dataset
 from pst.policies import MLPConfig
+from pst.tasks.pusht import RustPushTTask
 from pst.train import Agent, TrainConfig, train
 from pst.transforms.observation import Observation
-from pst.transforms.problem_space import ProblemSpace
 
 DATA = Path(__file__).parent / "data"
 DATASET = DATA / "golden-pusht.mcap"
@@ -59,17 +59,8 @@ CONFIG = TrainConfig(
     batch_size=32,
     checkpoint_every=4,
 )
-SPACE = ProblemSpace(
-    kind="T2",
-    dim=2,
-    frame="translation",
-    action="absolute",
-    entity_names=("block",),
-    target_names=("goal",),
-    lam=150.0,
-    history=2,
-    chunk=4,
-)
+SPACE = RustPushTTask().problem_space("T2", 150.0, history=2, chunk=4)
+"""The task's own T2 space: a change to how the task builds it is seen too."""
 INPUT_STEPS = (1, 20, EPISODE_STEPS - 1)
 """The agent acts on the 2-step history ending at each of these steps of every episode."""
 
