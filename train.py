@@ -6,7 +6,7 @@ report (results.json, report.md, figures) into one run directory.
     python train.py --env rust-pusht                 # quick profile, 11-16 min on 2 CPU cores
     python train.py --env rust-pusht --profile paper # the paper's hyperparameters and seeds
     python train.py --spaces T2 --lam 50,100,150,300 # a λ ablation of T2
-    python train.py --lam auto                       # T2's λ from the demonstrations (pst lambda)
+    python train.py --lam 150                        # T2 at a given λ (default: auto, pst lambda)
     python train.py --data my_demos.mcap             # your own dataset (teleop, ROS 2 bag, LeRobot)
 
 Re-running a command with the same --out resumes it.
@@ -89,8 +89,9 @@ def build_parser() -> argparse.ArgumentParser:
         type=lam_values,
         default=None,
         metavar="λ[,λ...]",
-        help=f"T2's projection radius in the task's unit (default: the task's; on {env}, {spec.default_lam:g}); "
-        "auto: chosen from the run's demonstrations before training (pst lambda); "
+        help="T2's projection radius in the task's unit; auto: chosen from the run's demonstrations "
+        f"before training (pst lambda). Default: auto; with --profile paper the paper's (on {env}, "
+        f"{spec.default_lam:g}); "
         "several values, e.g. auto,50,150,300, make a λ ablation",
     )
     p.add_argument(

@@ -13,9 +13,10 @@ from pst import pipeline
 from pst.cli import lam_values, main
 from pst.data.dataset import Layout, write_dataset
 from pst.data.episode import Episode
+from pst.pipeline import make_run_config
 from pst.transforms.locality import DEFAULT_QUANTILE, choose_lam, ee_distances, episode_distances
 from pst.transforms.observation import Observation
-from test_pipeline import ReachTask, tiny_config
+from test_pipeline import ReachTask, tiny_base, tiny_config
 
 LAYOUT = Layout("SE2", ("block",), ("goal",), (), ("x", "y"), ("x", "y", "theta"), 0.1)
 
@@ -164,8 +165,12 @@ def test_run_config_keeps_auto_until_resolved(tmp_path):
     for bad in (("auto", "auto"), (0.0, "auto")):
         with pytest.raises(ValueError, match="lam"):
             tiny_config(tmp_path, lams=bad)
-    # --profile paper (and default) without --lam keep the task's own λ.
-    assert tiny_config(tmp_path).lams == (ReachTask.spec.default_lam,)
+    # Without --lam, the default profile chooses λ from the data; the paper's profile, and a run
+    # without T2 (where λ is unused), keep the task's own.
+    assert tiny_config(tmp_path).lams == ("auto",)
+    assert tiny_config(tmp_path, spaces=("P", "T1")).lams == (ReachTask.spec.default_lam,)
+    paper = make_run_config("toy-reach", "mlp", "paper", task=ReachTask(), base=tiny_base(), device="cpu")
+    assert paper.lams == (ReachTask.spec.default_lam,)
 
 
 def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_recorded(tmp_path, monkeypatch):
@@ -215,7 +220,7 @@ def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_record
 
 
 def test_a_run_without_auto_records_no_choice(tmp_path):
-    cfg = tiny_config(tmp_path, spaces=("T2",), seeds=(0,))
+    cfg = tiny_config(tmp_path, spaces=("T2",), seeds=(0,), lams=(ReachTask.spec.default_lam,))
     results = pipeline.run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
     assert "lam_choice" not in results and results["config"]["auto_lam"] is None
     assert "--lam auto" not in (tmp_path / "run" / "report.md").read_text()

@@ -152,6 +152,7 @@ def test_profiles_resolve_to_the_paper_or_the_quick_values():
     quick = make_run_config("rust-pusht", "mlp", "default")
     q = spec.quick["mlp"]
     assert (quick.train.epochs, quick.train.batch_size, len(quick.seeds)) == (q.epochs, q.batch_size, q.seeds)
+    assert quick.lams == ("auto",)  # T2's λ from the demonstrations; the paper's profile keeps the paper's
     # The quick profile changes only training length and batch: the network is the paper's.
     assert quick.train.policy == paper.train.policy
     dq = make_run_config("rust-pusht", "diffusion", "default")

@@ -201,7 +201,11 @@ def make_run_config(
     if task.name != env:
         raise ValueError(f"task: named {task.name!r}, but env is {env!r}")
     spec = task.spec
-    lams = tuple(x if x == AUTO_LAM else float(x) for x in lams) if lams else (spec.default_lam,)
+    if not lams:
+        # The default profile chooses T2's λ from the demonstrations (`choose_lam`); the paper's
+        # profile keeps the paper's λ, the task's own.
+        lams = (AUTO_LAM,) if profile == "default" and "T2" in spaces else (spec.default_lam,)
+    lams = tuple(x if x == AUTO_LAM else float(x) for x in lams)
     if len(set(lams)) != len(lams):
         raise ValueError(f"lam: expected distinct values, got {lams}")
     if len(lams) > 1 and "T2" not in spaces:
