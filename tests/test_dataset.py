@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import os
+from pathlib import Path
 
 import jsonschema
 import numpy as np
+import pst._native as native
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
@@ -170,20 +172,15 @@ def test_failure_mid_write_leaves_old_file_and_no_temp(tmp_path, monkeypatch):
     episodes = [_random_episode(rng, SE2, 5) for _ in range(3)]
     path = write_dataset(tmp_path / "d.mcap", episodes[:1], layout=SE2, task="old", params={}, seed=0, source="x")
     before = path.read_bytes()
-    calls = 0
-    original = Writer.add_message
 
-    def failing(self, *args, **kwargs):
-        nonlocal calls
-        calls += 1
-        if calls == 8:
-            raise OSError("disk full")
-        return original(self, *args, **kwargs)
+    def failing(fd):
+        raise OSError("disk full")
 
-    monkeypatch.setattr(Writer, "add_message", failing)
+    # The new file's bytes are written by then; only the rename would make them the dataset.
+    monkeypatch.setattr(os, "fsync", failing)
     with pytest.raises(OSError, match="disk full"):
         write_dataset(path, episodes, layout=SE2, task="new", params={}, seed=0, source="x")
-    assert calls == 8
+    monkeypatch.undo()
     assert os.listdir(tmp_path) == ["d.mcap"] and path.read_bytes() == before
     assert read_dataset(path).metadata.task == "old"
 
@@ -235,12 +232,15 @@ def test_other_mcap_is_not_a_dataset(tmp_path):
         read_dataset(path)
 
 
-def test_newer_format_is_refused(tmp_path, monkeypatch):
-    monkeypatch.setattr(ds, "FORMAT_VERSION", 2)
-    write_dataset(tmp_path / "d.mcap", [], layout=SE2, task="t", params={}, seed=0, source="x")
-    monkeypatch.setattr(ds, "FORMAT_VERSION", 1)
-    with pytest.raises(DatasetError, match="newer"):
-        read_dataset(tmp_path / "d.mcap")
+def test_newer_format_is_refused(tmp_path):
+    path = tmp_path / "d.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="pst", library="a later pst")
+        w.add_metadata("pst.dataset", {"format_version": str(ds.FORMAT_VERSION + 1)})
+        w.finish()
+    with pytest.raises(DatasetError, match=rf"d\.mcap: dataset format version {ds.FORMAT_VERSION + 1} is newer"):
+        read_dataset(path)
 
 
 def test_missing_file_is_file_not_found(tmp_path):
@@ -264,3 +264,123 @@ def test_empty_groups_round_trip(tmp_path, layout):
     back = read_dataset(path).episodes
     for a, b in zip(episodes, back):
         _assert_same(a, b)
+
+
+def _plain_steps(path) -> list[dict]:
+    """The step messages as the `mcap` package and `json` read them, without pst."""
+    with open(path, "rb") as f:
+        return [
+            json.loads(m.data) for _, _, m in make_reader(f).iter_messages(topics=["/pst/step"], log_time_order=False)
+        ]
+
+
+def _same_bits(got: np.ndarray, want: list) -> None:
+    np.testing.assert_array_equal(got.view(np.uint64), np.asarray(want, np.float64).view(np.uint64))
+
+
+@pytest.mark.parametrize("source", ["written here", "golden"])
+def test_every_number_reads_as_plain_json_reads_it(tmp_path, source):
+    """The Rust reader against `mcap` + `json` on the same file, bit for bit: on a file the Rust
+    writer wrote (SE(3), so that every group is there) and on the golden file the Python writer wrote."""
+    if source == "golden":
+        path = Path(__file__).parent / "data" / "golden-pusht.mcap"
+    else:
+        rng = np.random.default_rng(1)
+        episodes = [_random_episode(rng, SE3, T) for T in (3, 5)]
+        path = write_dataset(tmp_path / "d.mcap", episodes, layout=SE3, task="t", params={}, seed=1, source="x")
+    data = read_dataset(path)
+    layout = data.metadata.layout
+    messages = sorted(_plain_steps(path), key=lambda m: (m["episode"], m["step"]))
+    assert len(messages) == sum(len(e) for e in data.episodes)
+    for m in messages:
+        episode, t = data.episodes[m["episode"]], m["step"]
+        _same_bits(episode.obs.ee[t], m["ee"])
+        _same_bits(episode.obs.entities[t], [m["entities"][n] for n in layout.entities])
+        _same_bits(episode.obs.targets[t], [m["targets"][n] for n in layout.targets])
+        _same_bits(episode.obs.extras[t], [m["extras"][n] for n in layout.extras])
+        _same_bits(episode.actions[t], m["action"])
+        _same_bits(episode.rewards[t : t + 1], [m["reward"]])
+
+
+def test_dataset_error_is_the_native_class_and_says_what_is_wrong(written):
+    path, data = written
+    assert DatasetError is native.DatasetError and issubclass(DatasetError, ValueError)
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(DatasetError, match=rf"^{path}: truncated file"):
+        read_dataset(path)
+    damaged = bytearray(data)
+    damaged[len(data) // 3] ^= 0x01
+    path.write_bytes(bytes(damaged))
+    with pytest.raises(DatasetError, match=rf"^{path}: corrupt file \(.*CRC mismatch\)"):
+        read_dataset(path)
+
+
+def _hand_written(path, steps: list[str], record: dict[str, str], encoding: str = "json") -> None:
+    """A pst-like MCAP file written with the `mcap` package: valid CRCs around whatever messages."""
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="pst", library="test")
+        step = w.register_channel("/pst/step", encoding, w.register_schema("pst.Step", "jsonschema", b"{}"))
+        episode = w.register_channel("/pst/episode", "json", w.register_schema("pst.Episode", "jsonschema", b"{}"))
+        for i, s in enumerate(steps):
+            w.add_message(step, log_time=i, data=s.encode(), publish_time=i, sequence=i)
+        w.add_message(
+            episode,
+            log_time=9,
+            data=b'{"episode":0,"length":1,"init":[0,0,0],"success":true,"meta":{}}',
+            publish_time=9,
+        )
+        w.add_metadata("pst.dataset", record)
+        w.finish()
+
+
+GOOD_STEP = '{"episode":0,"step":0,"ee":[1,2,3],"entities":{"block":[4,5,6]},"targets":{"goal":[7,8]},"extras":{},"action":[9,10],"reward":0.5}'
+
+
+@pytest.mark.parametrize(
+    ("step", "match"),
+    [
+        (GOOD_STEP.replace("[1,2,3]", "[1,2]"), r"message 0 on /pst/step .*ee: an array of 3 numbers"),
+        (GOOD_STEP.replace("block", "cube"), r'entities: unknown name "cube"'),
+        (GOOD_STEP.replace(',"reward":0.5', ""), r"missing field `reward`"),
+        (GOOD_STEP[:40], r"not a valid pst.Step message"),
+        (GOOD_STEP.replace('"step":0', '"step":1'), r"episode 0: step 1 is past its length 1"),
+    ],
+)
+def test_garbled_messages_are_named(tmp_path, step, match):
+    path = tmp_path / "d.mcap"
+    record = {
+        "format_version": "1", "task": "t", "params": "{}", "seed": "0", "source": "x", "pst_version": "0",
+        "n_episodes": "1", "pose": "SE2", "pose_convention": "", "dt": "0.1", "entity_names": '["block"]',
+        "target_names": '["goal"]', "extra_names": "[]", "action_names": '["x","y"]', "init_names": '["x","y","t"]',
+    }  # fmt: skip
+    _hand_written(path, [GOOD_STEP], record)
+    assert read_dataset(path).episodes[0].rewards.tolist() == [0.5]
+    _hand_written(path, [step], record)
+    with pytest.raises(DatasetError, match=match):
+        read_dataset(path)
+    _hand_written(path, [GOOD_STEP], record, encoding="protobuf")
+    with pytest.raises(DatasetError, match=r"not a pst dataset \(channel /pst/step: expected JSON messages"):
+        read_dataset(path)
+
+
+def test_the_bindings_refuse_arrays_in_another_order():
+    """Regression: a Fortran-ordered array (what np.concatenate gives for broadcast episodes)
+    passed as C-ordered would have written its numbers in the wrong places."""
+    f = np.asfortranarray(np.arange(12.0).reshape(4, 3))
+    arrays = native.DatasetArrays(
+        task="t", params_json="{}", seed=0, source="x", pst_version="0", pose="SE2", entity_names=[],
+        target_names=[], extra_names=[], action_names=["x"], init_names=[], dt=0.1,
+        lengths=np.array([4]), ee=f, entities=np.zeros((4, 0, 3)), targets=np.zeros((4, 0, 2)),
+        extras=np.zeros((4, 0)), actions=np.zeros((4, 1)), rewards=np.zeros(4), init=np.zeros((1, 0)),
+        success=np.array([True]), meta_json=["{}"],
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="ee: expected a C-contiguous float64 array"):
+        native.dataset_write(arrays)
+    with pytest.raises(ValueError, match=r"actions: expected shape \(N, D_a\) = \(4, 1\), got \(4, 2\)"):
+        native.DatasetArrays(**{**_fields(arrays), "actions": np.zeros((4, 2))})
+
+
+def _fields(arrays) -> dict:
+    names = [n for n in dir(arrays) if not n.startswith("_") and n != "format_version"]
+    return {n: getattr(arrays, n) for n in names}

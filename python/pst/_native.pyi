@@ -65,3 +65,95 @@ class PushTExpert:
 
 def pusht_sample_poses(split: str, n: int, seed: int) -> NDArray[np.float64]:
     """`(n, 3)` keypoint poses of split `"id"` or `"ood"`."""
+
+# Datasets (crates/pst-dataset): the MCAP bytes of a pst dataset, read and written in Rust.
+# pst.data.dataset is the interface; these are its conversions.
+
+DATASET_FORMAT_VERSION: int  # the format written, and the newest read
+
+class DatasetError(ValueError):
+    """A file that is not a readable pst dataset (truncated, corrupt, or another kind of MCAP)."""
+
+@final
+class DatasetArrays:
+    """A dataset's metadata and numbers. Steps of all episodes end to end (N = lengths.sum()):
+    ee (N, P), entities (N, K, P), targets (N, F, Q), extras (N, E), actions (N, D_a), rewards (N,);
+    per episode init (n, D_init), success (n,), meta_json (n JSON objects)."""
+
+    def __init__(
+        self,
+        task: str,
+        params_json: str,
+        seed: int | None,
+        source: str,
+        pst_version: str,
+        pose: str,
+        entity_names: list[str],
+        target_names: list[str],
+        extra_names: list[str],
+        action_names: list[str],
+        init_names: list[str],
+        dt: float,
+        lengths: NDArray[np.int64],
+        ee: NDArray[np.float64],
+        entities: NDArray[np.float64],
+        targets: NDArray[np.float64],
+        extras: NDArray[np.float64],
+        actions: NDArray[np.float64],
+        rewards: NDArray[np.float64],
+        init: NDArray[np.float64],
+        success: NDArray[np.bool_],
+        meta_json: list[str],
+    ) -> None: ...
+    @property
+    def task(self) -> str: ...
+    @property
+    def params_json(self) -> str: ...
+    @property
+    def seed(self) -> int | None: ...
+    @property
+    def source(self) -> str: ...
+    @property
+    def pst_version(self) -> str: ...
+    @property
+    def format_version(self) -> int: ...
+    @property
+    def pose(self) -> str: ...
+    @property
+    def entity_names(self) -> list[str]: ...
+    @property
+    def target_names(self) -> list[str]: ...
+    @property
+    def extra_names(self) -> list[str]: ...
+    @property
+    def action_names(self) -> list[str]: ...
+    @property
+    def init_names(self) -> list[str]: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def lengths(self) -> NDArray[np.int64]: ...
+    @property
+    def ee(self) -> NDArray[np.float64]: ...
+    @property
+    def entities(self) -> NDArray[np.float64]: ...
+    @property
+    def targets(self) -> NDArray[np.float64]: ...
+    @property
+    def extras(self) -> NDArray[np.float64]: ...
+    @property
+    def actions(self) -> NDArray[np.float64]: ...
+    @property
+    def rewards(self) -> NDArray[np.float64]: ...
+    @property
+    def init(self) -> NDArray[np.float64]: ...
+    @property
+    def success(self) -> NDArray[np.bool_]: ...
+    @property
+    def meta_json(self) -> list[str]: ...
+
+def dataset_read(data: bytes, name: str) -> DatasetArrays:
+    """The dataset in the MCAP bytes of the file `name`; DatasetError naming it otherwise."""
+
+def dataset_write(arrays: DatasetArrays) -> bytes:
+    """The MCAP bytes of `arrays`; ValueError naming the field it refuses."""

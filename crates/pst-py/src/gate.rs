@@ -16,6 +16,16 @@ pub trait Refusal: std::fmt::Display {
     fn is_memory(&self) -> bool {
         false
     }
+
+    /// The Python exception of the refusal: `MemoryError` or `ValueError`, with its message,
+    /// unless the domain has its own class.
+    fn exception(&self) -> PyErr {
+        if self.is_memory() {
+            PyMemoryError::new_err(self.to_string())
+        } else {
+            PyValueError::new_err(self.to_string())
+        }
+    }
 }
 
 impl Refusal for TransformError {}
@@ -47,17 +57,13 @@ impl Refusal for Failure {
     }
 }
 
-/// The Python exception of a refusal: `MemoryError` or `ValueError`, with its message.
+/// The Python exception of a refusal (see [`Refusal::exception`]).
 pub fn refused(error: impl Refusal) -> PyErr {
-    if error.is_memory() {
-        PyMemoryError::new_err(error.to_string())
-    } else {
-        PyValueError::new_err(error.to_string())
-    }
+    error.exception()
 }
 
-/// Runs `work` with the GIL released. A domain error (bad input) becomes `ValueError` with the
-/// error's message, an allocation failure `MemoryError`; a panic becomes `RuntimeError`
+/// Runs `work` with the GIL released. A domain error becomes its [`Refusal::exception`] (bad
+/// input `ValueError`, an allocation failure `MemoryError`); a panic becomes `RuntimeError`
 /// instead of aborting Python.
 pub fn gate<T, E, F>(py: Python<'_>, work: F) -> PyResult<T>
 where

@@ -2,6 +2,7 @@
 //! binding file; every call passes `gate::gate`, which releases the GIL, catches
 //! panics and maps errors to Python exceptions.
 
+mod dataset;
 mod gate;
 mod pusht;
 mod transforms;
@@ -12,6 +13,7 @@ use pyo3::prelude::*;
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     transforms::register(m)?;
+    dataset::register(m)?;
     pusht::register(m)?;
     Ok(())
 }
