@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -257,3 +259,18 @@ def test_ema_follows_chi_et_al_decay_schedule():
     ema.updates = 10**9
     assert ema.decay() == 0.9999
     assert not any(p.requires_grad for p in ema.averaged.parameters())
+
+
+def test_an_mlp_policy_and_the_agent_do_not_import_diffusers():
+    """diffusers costs seconds to import; acting from (or building) an MLP checkpoint must not pay it."""
+    child = (
+        "import sys\n"
+        "from pst.train.agent import Agent\n"
+        "from pst.policies import MLPConfig, make_policy\n"
+        "make_policy(MLPConfig(hidden_layers=1, hidden_dim=8), 4, 2)\n"
+        "assert 'diffusers' not in sys.modules, 'diffusers imported'\n"
+        "from pst.policies import DiffusionPolicy\n"
+        "assert 'diffusers' in sys.modules and DiffusionPolicy.__name__ == 'DiffusionPolicy'\n"
+    )
+    result = subprocess.run([sys.executable, "-c", child], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]

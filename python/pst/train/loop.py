@@ -27,7 +27,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
-from diffusers.optimization import get_constant_schedule_with_warmup, get_cosine_schedule_with_warmup
 from tqdm.auto import tqdm
 
 from pst.data.episode import Episode
@@ -175,6 +174,10 @@ def _train(
     steps_per_epoch = math.ceil(n / config.batch_size)
     total_steps = steps_per_epoch * config.epochs
     warmup = min(pcfg.warmup_steps, total_steps // 10)
+    # Imported here: diffusers takes seconds to import, and a checkpoint that only acts
+    # (pst.deploy, Agent) imports this module without training.
+    from diffusers.optimization import get_constant_schedule_with_warmup, get_cosine_schedule_with_warmup
+
     if pcfg.lr_schedule == "cosine":
         scheduler = get_cosine_schedule_with_warmup(optimizer, warmup, total_steps)
     else:
