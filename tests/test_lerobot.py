@@ -215,3 +215,33 @@ def test_a_short_parquet_file_is_refused(tmp_path):
     pq.write_table(pq.read_table(path).slice(0, 2), path)
     with pytest.raises(LeRobotFormatError, match="2 rows, but episodes.jsonl says 3"):
         import_lerobot(out)
+
+
+def _rename_features(folder, renames: dict[str, str]) -> None:
+    """The folder as a writer with other feature names would have written it."""
+    info_path = folder / "meta/info.json"
+    info = json.loads(info_path.read_text())
+    info["features"] = {renames.get(k, k): v for k, v in info["features"].items()}
+    info_path.write_text(json.dumps(info))
+    for path in folder.glob("data/*/*.parquet"):
+        table = pq.read_table(path)
+        pq.write_table(table.rename_columns([renames.get(n, n) for n in table.column_names]), path)
+
+
+def test_foreign_column_names_map_onto_pst_features(tmp_path, capsys):
+    source = tmp_path / "arm.mcap"
+    _write(source, SE3, _episodes(SE3))
+    export_lerobot(source, tmp_path / "lr")
+    renames = {"observation.state": "observation.ee_pose", "action": "action.ee", "next.reward": "reward"}
+    _rename_features(tmp_path / "lr", renames)
+    with pytest.raises(LeRobotFormatError, match=r"no 'observation.state' feature \(under another name: --column"):
+        import_lerobot(tmp_path / "lr")
+    _assert_same(import_lerobot(tmp_path / "lr", columns=renames), read_dataset(source))
+    columns = [arg for pst, theirs in renames.items() for arg in ("--column", f"{pst}={theirs}")]
+    assert main(["import", "lerobot", str(tmp_path / "lr"), "--out", str(tmp_path / "b.mcap"), *columns]) == 0
+    _assert_same(read_dataset(tmp_path / "b.mcap"), read_dataset(source))
+    with pytest.raises(ValueError, match="columns: pst reads the features .*; got observation.images"):
+        import_lerobot(tmp_path / "lr", columns={"observation.images": "x"})
+    with pytest.raises(SystemExit):
+        main(["import", "lerobot", str(tmp_path / "lr"), "--out", str(tmp_path / "c.mcap"), "--column", "action"])
+    assert "expected FEATURE=NAME, got 'action'" in capsys.readouterr().err

@@ -1,7 +1,7 @@
 """The `pst import` and `pst export` commands: other formats into pst datasets and out of them.
 
     pst export lerobot DATASET.mcap DIR          a LeRobotDataset v2.1 folder (pst.data.lerobot)
-    pst import lerobot DIR --out DATASET.mcap
+    pst import lerobot DIR --out DATASET.mcap [--column FEATURE=NAME ...]
     pst import rosbag BAG --ee TOPIC [--entity NAME=TOPIC] ... --rate HZ --out DATASET.mcap   (pst.data.rosbag)
 
 Each format's module does the work; this one declares the command lines. pyarrow and the
@@ -70,6 +70,15 @@ def add_import_command(subparsers: argparse._SubParsersAction) -> None:
     lerobot.add_argument(
         "--out", type=Path, required=True, help="the pst dataset to write (.mcap); replaced atomically"
     )
+    lerobot.add_argument(
+        "--column",
+        type=_column,
+        action="append",
+        default=[],
+        metavar="FEATURE=NAME",
+        help="the folder's NAME for a feature pst reads (observation.state, observation.environment_state, action, "
+        "next.reward, next.success), e.g. --column observation.state=observation.ee_pose; repeat for each",
+    )
     lerobot.set_defaults(run=_run_import_lerobot)
     rosbag = formats.add_parser(
         "rosbag",
@@ -90,10 +99,17 @@ def _run_import_rosbag(args: argparse.Namespace) -> int:
     return 0
 
 
+def _column(text: str) -> tuple[str, str]:
+    feature, sep, name = text.partition("=")
+    if not (sep and feature and name):
+        raise argparse.ArgumentTypeError(f"expected FEATURE=NAME, got {text!r}")
+    return feature, name
+
+
 def _run_import_lerobot(args: argparse.Namespace) -> int:
     from pst.data.lerobot import import_lerobot
 
-    _write(import_lerobot(args.dir), args.out)
+    _write(import_lerobot(args.dir, columns=dict(args.column)), args.out)
     return 0
 
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -57,6 +57,9 @@ CHUNKS_SIZE = 1000
 """Episodes per data chunk folder (LeRobot's default)."""
 DATA_PATH = "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet"
 STATE, ENV_STATE, ACTION = "observation.state", "observation.environment_state", "action"
+REWARD, SUCCESS = "next.reward", "next.success"
+# The features pst reads from a folder; `import_lerobot(columns=...)` maps each to another name.
+COLUMNS = (STATE, ENV_STATE, ACTION, REWARD, SUCCESS)
 PST_KEY = "pst"
 
 
@@ -138,7 +141,7 @@ def export_lerobot(dataset: str | os.PathLike[str] | Dataset, out_dir: str | os.
     if env_names:
         features[ENV_STATE] = {"dtype": "float64", "shape": [len(env_names)], "names": env_names}
     features[ACTION] = {"dtype": "float64", "shape": [len(layout.actions)], "names": list(layout.actions)}
-    features["next.reward"] = _scalar("float64")
+    features[REWARD] = _scalar("float64")
     features["next.done"] = _scalar("bool")
     for name, dtype in (
         ("timestamp", "float32"),
@@ -192,7 +195,7 @@ def export_lerobot(dataset: str | os.PathLike[str] | Dataset, out_dir: str | os.
                 columns[ENV_STATE] = np.concatenate([o.entities.reshape(T, -1), o.targets.reshape(T, -1)], axis=1)
             columns[ACTION] = episode.actions
             scalars = {
-                "next.reward": np.asarray(episode.rewards, dtype=np.float64),
+                REWARD: np.asarray(episode.rewards, dtype=np.float64),
                 "next.done": np.arange(T) == T - 1,
                 "timestamp": (np.arange(T) * layout.dt).astype(np.float32),
                 "frame_index": np.arange(T, dtype=np.int64),
@@ -255,23 +258,25 @@ def _read_jsonl(path: Path) -> list[dict[str, Any]]:
 
 
 def _layout_of_names(
-    info: dict[str, Any], where: Path
+    info: dict[str, Any], where: Path, col: dict[str, str]
 ) -> tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
     """The pose group, entities, targets and extras that the state features' names spell."""
     features = info["features"]
-    if STATE not in features:
-        raise LeRobotFormatError(f"{where}: no {STATE!r} feature")
-    state = features[STATE].get("names")
+    state_col, env_col = col[STATE], col[ENV_STATE]
+    if state_col not in features:
+        hint = f" (under another name: --column {STATE}=NAME)" if state_col == STATE else ""
+        raise LeRobotFormatError(f"{where}: no {state_col!r} feature{hint}")
+    state = features[state_col].get("names")
     if not isinstance(state, list) or not all(isinstance(n, str) for n in state):
-        raise LeRobotFormatError(f"{where}: {STATE} has no list of names; pst needs them (ee.x, ee.y, ...)")
+        raise LeRobotFormatError(f"{where}: {state_col} has no list of names; pst needs them (ee.x, ee.y, ...)")
     pose = next((p for p, fields in _POSE_FIELDS.items() if state[: len(fields)] == [f"ee.{f}" for f in fields]), None)
     if pose is None:
         raise LeRobotFormatError(
-            f"{where}: {STATE} names must start with the EE pose, ee.x, ee.y, ee.theta (SE(2)) or "
+            f"{where}: {state_col} names must start with the EE pose, ee.x, ee.y, ee.theta (SE(2)) or "
             f"ee.x, ee.y, ee.z, ee.qw, ee.qx, ee.qy, ee.qz (SE(3)); got {state[:7]}"
         )
     extras = tuple(state[len(_POSE_FIELDS[pose]) :])
-    env = features.get(ENV_STATE, {}).get("names") or []
+    env = features.get(env_col, {}).get("names") or []
     pose_fields, point_fields = _POSE_FIELDS[pose], _POINT_FIELDS[pose]
     entities: list[str] = []
     targets: list[str] = []
@@ -286,7 +291,7 @@ def _layout_of_names(
             i += len(point_fields)
         else:
             raise LeRobotFormatError(
-                f"{where}: {ENV_STATE} names must be entity poses (NAME.{', NAME.'.join(pose_fields)}) then target "
+                f"{where}: {env_col} names must be entity poses (NAME.{', NAME.'.join(pose_fields)}) then target "
                 f"points (NAME.{', NAME.'.join(point_fields)}); stuck at {env[i:i + len(pose_fields)]}"
             )
     return pose, tuple(entities), tuple(targets), extras
@@ -318,13 +323,30 @@ def _scalars(table: pa.Table, name: str, where: str) -> np.ndarray:
     return flat
 
 
-def import_lerobot(folder: str | os.PathLike[str]) -> Dataset:
+def _columns(columns: Mapping[str, str] | None) -> dict[str, str]:
+    """Each feature pst reads -> the folder's name for it."""
+    given = dict(columns or {})
+    unknown = sorted(set(given) - set(COLUMNS))
+    if unknown:
+        raise ValueError(f"columns: pst reads the features {', '.join(COLUMNS)}; got {', '.join(unknown)}")
+    bad = [k for k, v in given.items() if not isinstance(v, str) or not v]
+    if bad:
+        raise ValueError(f"columns: expected a non-empty column name for {', '.join(bad)}")
+    return {c: given.get(c, c) for c in COLUMNS}
+
+
+def import_lerobot(folder: str | os.PathLike[str], columns: Mapping[str, str] | None = None) -> Dataset:
     """The episodes and metadata of a LeRobotDataset v2.0/v2.1 folder (see the module docstring).
 
+    `columns` maps the features pst reads (`COLUMNS`: ``observation.state``, ...) to the
+    folder's own names for them, e.g. ``{"observation.state": "observation.ee_pose"}``.
+
     Raises:
+        ValueError: `columns` names a feature pst does not read.
         LeRobotFormatError: a missing or malformed file, another format version, or state
             features whose names do not say which numbers are the EE, entities and targets.
     """
+    col = _columns(columns)
     folder = Path(folder)
     if not folder.is_dir():
         raise LeRobotFormatError(f"DIR: {folder} is not a folder")
@@ -336,11 +358,11 @@ def import_lerobot(folder: str | os.PathLike[str]) -> Dataset:
             f"{info_path}: codebase_version {version!r}; pst reads LeRobotDataset {' and '.join(READ_VERSIONS)} "
             "(convert v3.0 folders back with lerobot's own tools)"
         )
-    pose, entities, targets, extras = _layout_of_names(info, info_path)
+    pose, entities, targets, extras = _layout_of_names(info, info_path, col)
     pst = info.get(PST_KEY, {})
-    action_names = info["features"].get(ACTION, {}).get("names")
+    action_names = info["features"].get(col[ACTION], {}).get("names")
     if not isinstance(action_names, list):
-        width = info["features"].get(ACTION, {}).get("shape", [0])[0]
+        width = info["features"].get(col[ACTION], {}).get("shape", [0])[0]
         action_names = [f"a{i}" for i in range(width)]
     fps = float(info["fps"])
     tasks = {t["task_index"]: t["task"] for t in _read_jsonl(folder / "meta/tasks.jsonl")}
@@ -367,24 +389,22 @@ def import_lerobot(folder: str | os.PathLike[str]) -> Dataset:
             table = pq.read_table(path)
         except (OSError, pa.ArrowException) as err:
             raise LeRobotFormatError(f"{path}: not a readable parquet file ({err})") from None
-        state = _vectors(table, STATE, P + E, where)
+        state = _vectors(table, col[STATE], P + E, where)
         T = len(state)
         if T != int(line["length"]):
             raise LeRobotFormatError(f"{where}: {T} rows, but episodes.jsonl says {line['length']}")
         frames = _scalars(table, "frame_index", where)
         if not np.array_equal(frames, np.arange(T)):
             raise LeRobotFormatError(f"{where}: frame_index is not 0..{T - 1} in order")
-        env = _vectors(table, ENV_STATE, K * P + F * Q, where) if K + F else np.zeros((T, 0))
+        env = _vectors(table, col[ENV_STATE], K * P + F * Q, where) if K + F else np.zeros((T, 0))
         names = table.column_names
         rewards = (
-            np.asarray(_scalars(table, "next.reward", where), dtype=np.float64)
-            if "next.reward" in names
-            else np.zeros(T)
+            np.asarray(_scalars(table, col[REWARD], where), dtype=np.float64) if col[REWARD] in names else np.zeros(T)
         )
         if "success" in line:
             success = bool(line["success"])
         else:
-            success = bool(_scalars(table, "next.success", where)[-1]) if "next.success" in names else False
+            success = bool(_scalars(table, col[SUCCESS], where)[-1]) if col[SUCCESS] in names else False
         episodes.append(
             Episode(
                 obs=Observation(
@@ -393,7 +413,7 @@ def import_lerobot(folder: str | os.PathLike[str]) -> Dataset:
                     targets=env[:, K * P :].reshape(T, F, Q),
                     extras=state[:, P:],
                 ),
-                actions=_vectors(table, ACTION, len(layout.actions), where),
+                actions=_vectors(table, col[ACTION], len(layout.actions), where),
                 rewards=rewards,
                 init=np.asarray(line.get("init", []), dtype=np.float64),
                 success=success,
