@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import os
 import tempfile
 import time
 import zlib
@@ -190,13 +191,14 @@ def _loadz(path: Path, n: int) -> list[Episode]:
         ]
 
 
-def _best(fn, repeats: int) -> float:
-    times = []
+def _best(fn, repeats: int) -> tuple[float, float]:
+    """The best wall-clock seconds of `repeats` runs, and the CPU seconds (all threads) of that run."""
+    runs = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        runs.append((time.perf_counter() - t0, time.process_time() - c0))
+    return min(runs)
 
 
 def _same(a: list[Episode], b: list[Episode]) -> bool:
@@ -236,19 +238,23 @@ def main() -> None:
         sizes = {"pst mcap": mcap.stat().st_size, "np.savez": npz.stat().st_size}
         assert _same(episodes, read_dataset(mcap).episodes), "the Rust reader does not give back what was written"
         assert _same(episodes, python_read_dataset(mcap).episodes), "the Python reader does not read what Rust wrote"
-    rust, python = rows["pst read (Rust)"], rows["Python read (old)"]
+    (rust, rust_cpu), (python, _) = rows["pst read (Rust)"], rows["Python read (old)"]
     print(
-        f"{args.episodes} episodes x {args.steps} steps = {steps} steps (best of {args.repeats}; Python reader best of {args.baseline_repeats})"
+        f"{args.episodes} episodes x {args.steps} steps = {steps} steps "
+        f"(best of {args.repeats}; Python reader best of {args.baseline_repeats})"
     )
-    for name, seconds in rows.items():
-        print(f"  {name:<18} {seconds:7.3f} s  {steps / seconds:10.0f} steps/s")
+    for name, (seconds, cpu) in rows.items():
+        print(f"  {name:<18} {seconds:7.3f} s  {steps / seconds:10.0f} steps/s   cpu {cpu:7.3f} s")
     print(f"  file size: pst mcap {sizes['pst mcap'] / 1e6:.1f} MB, np.savez {sizes['np.savez'] / 1e6:.1f} MB")
     print(
-        f"  read: Rust {python / rust:.1f}x faster than the Python reader, {rust / rows['np.load read']:.1f}x np.load"
+        f"  read: Rust {python / rust:.1f}x faster than the Python reader, {rust / rows['np.load read'][0]:.1f}x np.load's time"
     )
-    scaled = rust * 1e6 / steps
+    scaled, scaled_cpu = rust * 1e6 / steps, rust_cpu * 1e6 / steps
     verdict = "met" if scaled < TARGET_SECONDS else "NOT met"
-    print(f"  target: 1M steps in under {TARGET_SECONDS:.0f} s: {scaled:.2f} s per 1M steps with Rust ({verdict})")
+    print(
+        f"  target: 1M steps in under {TARGET_SECONDS:.0f} s: {scaled:.2f} s per 1M steps with Rust ({verdict}), "
+        f"{scaled_cpu:.2f} CPU s (load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)"
+    )
 
 
 if __name__ == "__main__":

@@ -10,11 +10,11 @@
 //! - **Exact.** Floats are written as the shortest decimal that parses back to the same
 //!   float64 (`ryu`) and parsed with correct rounding (`serde_json`'s `float_roundtrip`), so
 //!   every bit survives a round trip, `-0.0` and subnormals included.
-//! - **Damage is detected.** [`read`] checks the MCAP magic at both ends, the data section,
+//! - **Damage is detected.** [`read()`] checks the MCAP magic at both ends, the data section,
 //!   summary and chunk CRCs, the profile, the channels' encodings and schemas, every message
 //!   against the layout, and the episode/step bookkeeping; any failure is a [`ReadError`]
 //!   saying what is wrong.
-//! - **Checked before writing.** [`write`] refuses inconsistent input with a [`WriteError`]
+//! - **Checked before writing.** [`write()`] refuses inconsistent input with a [`WriteError`]
 //!   before producing any byte.
 //!
 //! Reading decompresses and decodes chunks in parallel (rayon).
@@ -72,7 +72,7 @@ pub struct Steps<V = Vec<f64>> {
 }
 
 impl Steps {
-    /// The same steps, borrowed (what [`write`] takes).
+    /// The same steps, borrowed (what [`write()`] takes).
     pub fn as_slices(&self) -> Steps<&[f64]> {
         Steps {
             ee: &self.ee,
