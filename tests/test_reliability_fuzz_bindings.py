@@ -7,7 +7,9 @@ The property (issue 11): every call returns a result equal to the numpy referenc
 float64 would), or raises ValueError / TypeError for a reason the input really has. Never a
 crash, a RuntimeError (a caught panic), a PanicException or a MemoryError on small input,
 never a silent non-finite output from finite input. The PushT batch binding is fuzzed the same
-way, with one more property: a refused reset or step changes nothing.
+way, with one more property: a refused reset or step changes nothing. The dataset reader gets
+damaged files (cut, flipped, spliced bytes; garbled JSON inside intact CRCs): it reads them or
+raises DatasetError naming the file, never anything else.
 
 The default suite runs a bounded, derandomized number of examples (a few seconds); the `slow`
 marker runs many more, randomly (`pytest -m slow tests/test_reliability_fuzz_bindings.py`).
@@ -409,3 +411,91 @@ def test_the_pusht_batch_steps_finitely_or_refuses_without_changing_anything(cas
 @given(pusht_cases())
 def test_the_pusht_batch_steps_finitely_or_refuses_without_changing_anything_many(case):
     _check_pusht_case(*case)
+
+
+# Datasets: damaged bytes and garbled messages. Whatever the bytes, `dataset_read` returns a
+# dataset or raises DatasetError naming the file; a file whose CRCs are intact around garbled
+# JSON (written with the `mcap` package) reaches the message decoder.
+
+
+def _dataset_file(steps: list[bytes], episode: bytes) -> bytes:
+    import io
+
+    from mcap.writer import Writer
+
+    out = io.BytesIO()
+    w = Writer(out)
+    w.start(profile="pst", library="fuzz")
+    step = w.register_channel("/pst/step", "json", w.register_schema("pst.Step", "jsonschema", b"{}"))
+    ep = w.register_channel("/pst/episode", "json", w.register_schema("pst.Episode", "jsonschema", b"{}"))
+    for i, s in enumerate(steps):
+        w.add_message(step, log_time=i, data=s, publish_time=i, sequence=i)
+    w.add_message(ep, log_time=len(steps), data=episode, publish_time=len(steps))
+    record = {
+        "format_version": "1", "task": "t", "params": "{}", "seed": "0", "source": "x", "pst_version": "0",
+        "n_episodes": "1", "pose": "SE2", "pose_convention": "", "dt": "0.1", "entity_names": '["block"]',
+        "target_names": '["goal"]', "extra_names": '["g"]', "action_names": '["x","y"]', "init_names": '["x"]',
+    }  # fmt: skip
+    w.add_metadata("pst.dataset", record)
+    w.finish()
+    return out.getvalue()
+
+
+_STEP = b'{"episode":0,"step":%d,"ee":[1.5,-2e-7,3],"entities":{"block":[4,5,6]},"targets":{"goal":[7,8]},"extras":{"g":0.5},"action":[9,10],"reward":-1}'
+_EPISODE = b'{"episode":0,"length":2,"init":[0.25],"success":true,"meta":{"k":[1,{"x":null}]}}'
+_GOOD = _dataset_file([_STEP % 0, _STEP % 1], _EPISODE)
+
+
+@st.composite
+def dataset_cases(draw):
+    """Bytes of a damaged file: cut, flipped, spliced, or with one message garbled (CRCs intact)."""
+    kind = draw(st.sampled_from(["cut", "flip", "splice", "step", "episode"]))
+    if kind in ("cut", "flip", "splice"):
+        data = bytearray(_GOOD)
+        at = draw(st.integers(0, len(data) - 1))
+        if kind == "cut":
+            return kind, bytes(data[:at])
+        if kind == "flip":
+            data[at] ^= draw(st.integers(1, 255))
+            return kind, bytes(data)
+        return kind, bytes(data[:at] + draw(st.binary(min_size=1, max_size=16)) + data[at:])
+    message = bytearray(_EPISODE if kind == "episode" else _STEP % 1)
+    for _ in range(draw(st.integers(1, 3))):
+        at = draw(st.integers(0, len(message) - 1))
+        piece = draw(
+            st.sampled_from([b"", b"]", b"}", b",", b'"', b"\\", b"1e999", b"-", b"0", b" ", b"\xff", b"null"])
+        )
+        message[at : at + draw(st.integers(0, 3))] = piece
+    if kind == "episode":
+        return kind, _dataset_file([_STEP % 0, _STEP % 1], bytes(message))
+    return kind, _dataset_file([_STEP % 0, bytes(message)], _EPISODE)
+
+
+def _check_dataset_case(kind: str, data: bytes) -> None:
+    try:
+        arrays = native.dataset_read(data, "fuzz.mcap")
+    except native.DatasetError as err:
+        assert str(err).startswith("fuzz.mcap: "), err
+        event(f"{kind} refused")
+        return
+    event(f"{kind} read")
+    assert int(arrays.lengths.sum()) == len(arrays.rewards) and np.isfinite(arrays.ee).all()
+
+
+def test_the_undamaged_fuzz_file_reads():
+    arrays = native.dataset_read(_GOOD, "good.mcap")
+    np.testing.assert_array_equal(arrays.ee, [[1.5, -2e-7, 3.0]] * 2)
+    assert arrays.meta_json == ['{"k":[1,{"x":null}]}']
+
+
+@FAST
+@given(dataset_cases())
+def test_dataset_read_reads_or_refuses_with_a_dataset_error(case):
+    _check_dataset_case(*case)
+
+
+@pytest.mark.slow
+@SLOW
+@given(dataset_cases())
+def test_dataset_read_reads_or_refuses_with_a_dataset_error_many(case):
+    _check_dataset_case(*case)
