@@ -184,6 +184,13 @@ def test_pst_coverage_json_and_figure(pusht_data, tmp_path, capsys):
     assert "4 ID + 8 OOD starts" in out and "12 initial states" in out
     assert out.splitlines()[2].split()[0] == "T1"
 
+    # Without --lam, T2 is at the auto λ, as in train.py's default profile.
+    assert (
+        main(["coverage", str(data), "--eval-sets", str(sets), "--spaces", "T2", "--states", "initial", "--json"]) == 0
+    )
+    payload = json.loads(capsys.readouterr().out)
+    assert list(payload["uncovered"]) == ["T2"] and payload["auto_lam"] == auto
+
 
 @pytest.mark.parametrize(
     "extra, match",

@@ -377,7 +377,7 @@ def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
         type=lam_values,
         default=None,
         metavar="λ[,λ...]",
-        help="T2's λ values; 'auto' is `pst lambda`'s (default: the dataset task's λ)",
+        help="T2's λ values; 'auto' is `pst lambda`'s (default: auto, as train.py's default profile)",
     )
     p.add_argument(
         "--states",
@@ -441,7 +441,7 @@ def _run_coverage(args: argparse.Namespace) -> int:
             raise UsageError(f"--eval-sets: {args.eval_sets} holds starts of {sets.task}, not of {task.name}")
     else:
         sets = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, args.eval_seed)
-    lams = args.lam if args.lam is not None else (task.spec.default_lam,)
+    lams = args.lam if args.lam is not None else (AUTO_LAM,)
     auto = None
     if AUTO_LAM in lams:
         auto = choose_lam(episode_distances(data.episodes, layout.entities, layout.targets)).lam
