@@ -69,9 +69,20 @@ def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
                 "of one dataset and one set of evaluation starts"
             )
     task = get_task(env)
-    data = read_dataset(results[0]["dataset"])
+    config = results[0]["config"]
+    dataset = Path(results[0]["dataset"])
+    if config.get("data") is None:
+        # The run's demonstrations, collected again where they are not cached (a fresh clone of
+        # docs/runs/): seeded, so the same episodes (load_demos checks count, seed and parameters).
+        if dataset.exists():
+            episodes = task.load_demos(config["demos"], config["demo_seed"], dataset)
+        else:
+            print(f"collect: {dataset} is not here; collecting the run's demonstrations again", file=sys.stderr)
+            episodes = task.record_demos(config["demos"], config["demo_seed"], dataset)
+    else:
+        episodes = read_dataset(dataset).episodes
     sets = EvalSets.load(results[0]["_run"] / "eval_sets.npz")
-    dist = episode_distances(data.episodes, task.layout.entities, task.layout.targets)
+    dist = episode_distances(episodes, task.layout.entities, task.layout.targets)
     choices = [r["lam_choice"] for r in results if "lam_choice" in r]
     auto = choices[0]["lam"] if choices else choose_lam(dist).lam
 
@@ -94,7 +105,7 @@ def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
         record["auto_not_below_t1"] = bool(t2[auto][0] >= ood[("T1", None)][0])
 
     variants = sorted(rows, key=lambda v: ({"P": 0, "T1": 1}.get(v[0], 2), v[1] or 0.0))
-    report = coverage(task, data.episodes, variants, sets, states=states, n_ood_bins=results[0]["config"]["n_ood_bins"])
+    report = coverage(task, episodes, variants, sets, states=states, n_ood_bins=config["n_ood_bins"])
     uncovered = {(c.space, c.lam): report.share(c, "ood") for c in report.spaces}
     record["uncovered"] = {_label(*v): uncovered[v] for v in variants}
     record["states"] = states
