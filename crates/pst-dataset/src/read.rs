@@ -1,6 +1,6 @@
 //! Reading a dataset from MCAP bytes: one linear pass over the file's records (checking the
-//! magic, the data section and summary CRCs), then the chunks decompressed and their messages
-//! decoded in parallel, then the episode/step bookkeeping.
+//! magic, the data section and summary CRCs), then each chunk decompressed and its messages
+//! decoded, chunks in parallel, then the episode/step bookkeeping.
 
 use std::collections::BTreeMap;
 
@@ -31,18 +31,33 @@ pub fn read(data: &[u8]) -> Result<Dataset, ReadError> {
             return Err(ReadError::Content(twice));
         }
     };
-    let chunks: Vec<Chunk> = file
+    let layout = &metadata.layout;
+    // The summary repeats every schema and channel, so that each chunk decodes on its own
+    // while it is fresh from the decompressor; a message whose channel only an earlier chunk
+    // defines waits for all of them.
+    let mut topics = Topics::default();
+    for schema in file.schemas {
+        topics.add_schema(schema)?;
+    }
+    for channel in file.channels {
+        topics.add_channel(channel)?;
+    }
+    let chunks: Vec<decode::Chunk> = file
         .chunks
         .into_par_iter()
-        .map(Chunk::open)
+        .map(|raw| decode::chunk(&decompress(raw)?, &topics, layout))
         .collect::<Result<_, _>>()?;
-    let topics = Topics::of(&chunks)?;
-    let layout = &metadata.layout;
-    let decoded: Vec<decode::Messages> = chunks
-        .par_iter()
-        .map(|chunk| decode::messages(&chunk.records, &topics, layout))
-        .collect::<Result<_, _>>()?;
-    let (episodes, steps) = assemble(&metadata, n_episodes, decoded)?;
+    for chunk in &chunks {
+        for schema in &chunk.schemas {
+            topics.add_schema(schema.clone())?;
+        }
+        for channel in &chunk.channels {
+            topics.add_channel(channel.clone())?;
+        }
+    }
+    let late = decode::late(&chunks, &topics, layout)?;
+    let messages = chunks.iter().map(|c| &c.messages).chain([&late]);
+    let (episodes, steps) = assemble(&metadata, n_episodes, messages)?;
     Ok(Dataset {
         metadata,
         episodes,
@@ -50,10 +65,13 @@ pub fn read(data: &[u8]) -> Result<Dataset, ReadError> {
     })
 }
 
-/// What the linear pass finds: the metadata records and the chunks, still compressed.
+/// What the linear pass finds: the metadata records, the chunks (still compressed), and the
+/// schemas and channels the summary repeats.
 struct Scanned {
     metadata: Vec<BTreeMap<String, String>>,
     chunks: Vec<(ChunkHeader, Vec<u8>)>,
+    schemas: Vec<SchemaHeader>,
+    channels: Vec<Channel>,
 }
 
 fn scan(data: &[u8]) -> Result<Scanned, ReadError> {
@@ -69,6 +87,8 @@ fn scan(data: &[u8]) -> Result<Scanned, ReadError> {
     let mut scanned = Scanned {
         metadata: Vec::new(),
         chunks: Vec::new(),
+        schemas: Vec::new(),
+        channels: Vec::new(),
     };
     // Schemas, channels and messages outside chunks, framed as the records of one more
     // (uncompressed) chunk, so that one path decodes them.
@@ -98,8 +118,12 @@ fn scan(data: &[u8]) -> Result<Scanned, ReadError> {
         }
         match opcode {
             op::DATA_END => in_summary = true,
-            // The summary repeats the data section's records for seeking readers; the linear
-            // pass has them all.
+            op::SCHEMA | op::CHANNEL if in_summary => match mcap::parse_record(opcode, body)? {
+                Record::Schema { header, .. } => scanned.schemas.push(header),
+                Record::Channel(channel) => scanned.channels.push(channel),
+                _ => unreachable!("parse_record keeps the opcode's record type"),
+            },
+            // The rest of the summary (indexes, statistics) is for seeking readers.
             _ if in_summary => {}
             op::SCHEMA | op::CHANNEL | op::MESSAGE => {
                 loose.push(opcode);
@@ -136,64 +160,38 @@ fn scan(data: &[u8]) -> Result<Scanned, ReadError> {
     Ok(scanned)
 }
 
-/// A chunk's records, decompressed and checked against its CRC, with the schemas and
-/// channels it defines.
-struct Chunk {
-    records: Vec<u8>,
-    schemas: Vec<SchemaHeader>,
-    channels: Vec<Channel>,
-}
-
-impl Chunk {
-    fn open((header, data): (ChunkHeader, Vec<u8>)) -> Result<Chunk, ReadError> {
-        let size = usize::try_from(header.uncompressed_size)
-            .map_err(|_| ReadError::Corrupt("a chunk larger than memory".into()))?;
-        let records = match header.compression.as_str() {
-            "" => data,
-            "zstd" => {
-                let mut out = Vec::new();
-                out.try_reserve_exact(size).map_err(|_| {
-                    ReadError::Corrupt(format!("a chunk of {size} bytes, more than free memory"))
-                })?;
-                zstd::bulk::Decompressor::new()
-                    .and_then(|mut z| z.decompress_to_buffer(&data, &mut out))
-                    .map_err(|e| {
-                        ReadError::Corrupt(format!("a chunk does not decompress ({e})"))
-                    })?;
-                out
-            }
-            other => {
-                return Err(ReadError::Content(format!(
-                    "chunk compression {other:?}: pst reads zstd or uncompressed chunks"
-                )))
-            }
-        };
-        if records.len() != size {
-            return Err(ReadError::Corrupt(format!(
-                "a chunk holds {} bytes, its header says {size}",
-                records.len()
-            )));
+/// A chunk's records, decompressed and checked against its CRC.
+fn decompress((header, data): (ChunkHeader, Vec<u8>)) -> Result<Vec<u8>, ReadError> {
+    let size = usize::try_from(header.uncompressed_size)
+        .map_err(|_| ReadError::Corrupt("a chunk larger than memory".into()))?;
+    let records = match header.compression.as_str() {
+        "" => data,
+        "zstd" => {
+            let mut out = Vec::new();
+            out.try_reserve_exact(size).map_err(|_| {
+                ReadError::Corrupt(format!("a chunk of {size} bytes, more than free memory"))
+            })?;
+            zstd::bulk::Decompressor::new()
+                .and_then(|mut z| z.decompress_to_buffer(&data, &mut out))
+                .map_err(|e| ReadError::Corrupt(format!("a chunk does not decompress ({e})")))?;
+            out
         }
-        if header.uncompressed_crc != 0 && crc32fast::hash(&records) != header.uncompressed_crc {
-            return Err(ReadError::Corrupt("chunk CRC mismatch".into()));
+        other => {
+            return Err(ReadError::Content(format!(
+                "chunk compression {other:?}: pst reads zstd or uncompressed chunks"
+            )))
         }
-        let (mut schemas, mut channels) = (Vec::new(), Vec::new());
-        for record in records_of(&records) {
-            let (opcode, body) = record?;
-            if opcode == op::SCHEMA || opcode == op::CHANNEL {
-                match mcap::parse_record(opcode, body)? {
-                    Record::Schema { header, .. } => schemas.push(header),
-                    Record::Channel(channel) => channels.push(channel),
-                    _ => unreachable!("parse_record keeps the opcode's record type"),
-                }
-            }
-        }
-        Ok(Chunk {
-            records,
-            schemas,
-            channels,
-        })
+    };
+    if records.len() != size {
+        return Err(ReadError::Corrupt(format!(
+            "a chunk holds {} bytes, its header says {size}",
+            records.len()
+        )));
     }
+    if header.uncompressed_crc != 0 && crc32fast::hash(&records) != header.uncompressed_crc {
+        return Err(ReadError::Corrupt("chunk CRC mismatch".into()));
+    }
+    Ok(records)
 }
 
 /// The `(opcode, body)` of each record in a chunk's records.
@@ -222,53 +220,70 @@ pub(crate) fn records_of(mut buf: &[u8]) -> impl Iterator<Item = Result<(u8, &[u
     })
 }
 
-/// Which of pst's two topics each channel id carries.
+/// What the messages of a channel id are, as far as the records read so far say.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Topic {
+    /// No channel record with this id yet.
+    Unknown,
+    /// Another topic than pst's, whose messages are skipped.
+    Other,
     Step,
     Episode,
 }
 
-pub(crate) struct Topics(Vec<Option<Topic>>);
+/// The schemas and channels seen, and the topic of each channel id.
+#[derive(Clone)]
+pub(crate) struct Topics {
+    by_id: Vec<Topic>,
+    schemas: BTreeMap<u16, SchemaHeader>,
+    channels: BTreeMap<u16, Channel>,
+}
+
+impl Default for Topics {
+    fn default() -> Self {
+        Topics {
+            by_id: vec![Topic::Unknown; 1 << 16],
+            schemas: BTreeMap::new(),
+            channels: BTreeMap::new(),
+        }
+    }
+}
 
 impl Topics {
-    /// The channels of `/pst/step` and `/pst/episode`, once each is known to carry JSON with
-    /// the JSON schema of its name.
-    fn of(chunks: &[Chunk]) -> Result<Topics, ReadError> {
-        let mut schemas: BTreeMap<u16, &SchemaHeader> = BTreeMap::new();
-        let mut channels: BTreeMap<u16, &Channel> = BTreeMap::new();
-        for chunk in chunks {
-            for schema in &chunk.schemas {
-                if schemas
-                    .insert(schema.id, schema)
-                    .is_some_and(|s| s != schema)
-                {
-                    return Err(ReadError::Corrupt(format!(
-                        "two schemas with id {}",
-                        schema.id
-                    )));
-                }
-            }
-            for channel in &chunk.channels {
-                if channels
-                    .insert(channel.id, channel)
-                    .is_some_and(|c| c != channel)
-                {
-                    return Err(ReadError::Corrupt(format!(
-                        "two channels with id {}",
-                        channel.id
-                    )));
-                }
+    pub(crate) fn add_schema(&mut self, schema: SchemaHeader) -> Result<(), ReadError> {
+        match self.schemas.get(&schema.id) {
+            Some(known) if *known != schema => Err(ReadError::Corrupt(format!(
+                "two different schemas with id {}",
+                schema.id
+            ))),
+            Some(_) => Ok(()),
+            None => {
+                self.schemas.insert(schema.id, schema);
+                Ok(())
             }
         }
-        let mut topics = vec![None; 1 << 16];
-        for channel in channels.values() {
-            let (topic, name) = match channel.topic.as_str() {
-                STEP_TOPIC => (Topic::Step, "pst.Step"),
-                EPISODE_TOPIC => (Topic::Episode, "pst.Episode"),
-                _ => continue,
-            };
-            let schema = schemas.get(&channel.schema_id);
+    }
+
+    /// Adds a channel; one of `/pst/step` or `/pst/episode` must carry JSON with the JSON
+    /// schema of its name.
+    pub(crate) fn add_channel(&mut self, channel: Channel) -> Result<(), ReadError> {
+        match self.channels.get(&channel.id) {
+            Some(known) if *known != channel => {
+                return Err(ReadError::Corrupt(format!(
+                    "two different channels with id {}",
+                    channel.id
+                )))
+            }
+            Some(_) => return Ok(()),
+            None => {}
+        }
+        let (topic, name) = match channel.topic.as_str() {
+            STEP_TOPIC => (Topic::Step, "pst.Step"),
+            EPISODE_TOPIC => (Topic::Episode, "pst.Episode"),
+            _ => (Topic::Other, ""),
+        };
+        if topic != Topic::Other {
+            let schema = self.schemas.get(&channel.schema_id);
             let schema_ok = schema.is_some_and(|s| s.name == name && s.encoding == "jsonschema");
             if channel.message_encoding != "json" || !schema_ok {
                 let described = schema.map_or("no schema".to_string(), |s| {
@@ -279,27 +294,28 @@ impl Topics {
                     channel.topic, channel.message_encoding
                 )));
             }
-            topics[channel.id as usize] = Some(topic);
         }
-        Ok(Topics(topics))
+        self.by_id[channel.id as usize] = topic;
+        self.channels.insert(channel.id, channel);
+        Ok(())
     }
 
-    pub(crate) fn get(&self, channel: u16) -> Option<Topic> {
-        self.0[channel as usize]
+    pub(crate) fn get(&self, channel: u16) -> Topic {
+        self.by_id[channel as usize]
     }
 }
 
 /// The episodes in index order and their steps in place, once every episode has exactly one
 /// record and steps `0..length`, each exactly once.
-fn assemble(
+fn assemble<'a>(
     metadata: &Metadata,
     n_episodes: usize,
-    decoded: Vec<decode::Messages>,
+    decoded: impl Iterator<Item = &'a decode::Messages> + Clone,
 ) -> Result<(Vec<EpisodeInfo>, Steps), ReadError> {
     let layout = &metadata.layout;
     let content = |m: String| Err(ReadError::Content(m));
     let mut slots: Vec<Option<EpisodeInfo>> = vec![None; n_episodes];
-    for (index, info) in decoded.iter().flat_map(|d| &d.episodes) {
+    for (index, info) in decoded.clone().flat_map(|d| &d.episodes) {
         let Some(slot) = usize::try_from(*index).ok().and_then(|i| slots.get_mut(i)) else {
             return content(format!(
                 "an episode record of episode {index}, but the metadata says {n_episodes} episodes"
@@ -343,7 +359,7 @@ fn assemble(
     let mut fields: Vec<Vec<f64>> = widths.iter().map(|&w| alloc(w)).collect::<Result<_, _>>()?;
     let mut filled = vec![false; n_steps];
     let row_width: usize = widths.iter().sum();
-    for messages in &decoded {
+    for messages in decoded {
         for (k, &(episode, step)) in messages.steps.iter().enumerate() {
             let Some(e) = usize::try_from(episode).ok().filter(|&e| e < n_episodes) else {
                 return content(format!(

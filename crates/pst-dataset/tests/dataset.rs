@@ -214,7 +214,25 @@ fn custom(
     steps: &[&str],
     episodes: &[&str],
 ) -> Vec<u8> {
-    let options = mcap::WriteOptions::new().profile(profile);
+    custom_with(
+        mcap::WriteOptions::new(),
+        profile,
+        step_encoding,
+        record,
+        steps,
+        episodes,
+    )
+}
+
+fn custom_with(
+    options: mcap::WriteOptions,
+    profile: &str,
+    step_encoding: &str,
+    record: Option<BTreeMap<String, String>>,
+    steps: &[&str],
+    episodes: &[&str],
+) -> Vec<u8> {
+    let options = options.profile(profile);
     let mut w = mcap::Writer::with_options(Cursor::new(Vec::new()), options).unwrap();
     let none = BTreeMap::new();
     let s = w.add_schema("pst.Step", "jsonschema", b"{}").unwrap();
@@ -426,4 +444,36 @@ fn bad_input_is_refused_before_writing() {
     let mut d = data;
     d.episodes[0].length = 0;
     assert!(refused(&d).contains("episodes[0]: an episode needs at least one step"));
+}
+
+#[test]
+fn channels_that_only_an_earlier_chunk_defines_are_followed() {
+    // No summary, and chunks of one message: the channels are in the first chunk alone.
+    let options = mcap::WriteOptions::new()
+        .emit_summary_records(false)
+        .chunk_size(Some(1));
+    let data = custom_with(
+        options,
+        "pst",
+        "json",
+        Some(record(1)),
+        &[STEP1, STEP0],
+        &[EPISODE0],
+    );
+    let back = read(&data).unwrap();
+    assert_eq!(back.steps.ee, [1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
+    assert_eq!(back.episodes.len(), 1);
+    let options = mcap::WriteOptions::new()
+        .emit_summary_records(false)
+        .chunk_size(Some(1));
+    let garbled = STEP1.replace("[1,2,3]", "[1,2]");
+    let data = custom_with(
+        options,
+        "pst",
+        "json",
+        Some(record(1)),
+        &[STEP0, &garbled],
+        &[EPISODE0],
+    );
+    is_content(read(&data), "message 1 on /pst/step");
 }

@@ -1,16 +1,17 @@
-//! Decoding the JSON messages of one chunk against the layout, straight into rows of floats:
-//! no intermediate JSON values, every length and name checked.
+//! Decoding the records of one chunk: its schemas and channels, and its pst messages against
+//! the layout, steps straight into rows of floats (no intermediate JSON values, every length
+//! and name checked).
 
 use std::fmt;
 
-use mcap::records::{op, Record};
+use mcap::records::{op, Channel, MessageHeader, Record, SchemaHeader};
 use serde::de::{self, DeserializeSeed, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde::Deserialize;
 use serde_json::value::RawValue;
 
 use super::{records_of, Topic, Topics};
 use crate::error::ReadError;
-use crate::{EpisodeInfo, Layout};
+use crate::{EpisodeInfo, Layout, EPISODE_TOPIC, STEP_TOPIC};
 
 /// The pst messages of one chunk, in the chunk's order.
 #[derive(Default)]
@@ -23,74 +24,118 @@ pub(crate) struct Messages {
     pub episodes: Vec<(u64, EpisodeInfo)>,
 }
 
-pub(crate) fn messages(
-    records: &[u8],
-    topics: &Topics,
-    layout: &Layout,
-) -> Result<Messages, ReadError> {
-    let widths = layout.step_widths();
-    let row_width: usize = widths.iter().sum();
-    let mut out = Messages::default();
+/// What one chunk holds: its pst messages, the schemas and channels it defines, and the
+/// messages of channels it does not know (defined in an earlier chunk only).
+#[derive(Default)]
+pub(crate) struct Chunk {
+    pub messages: Messages,
+    pub schemas: Vec<SchemaHeader>,
+    pub channels: Vec<Channel>,
+    late: Vec<(MessageHeader, Vec<u8>)>,
+}
+
+/// Decodes the decompressed `records` of a chunk, knowing the channels in `known`.
+pub(crate) fn chunk(records: &[u8], known: &Topics, layout: &Layout) -> Result<Chunk, ReadError> {
+    let mut topics = known.clone();
+    let mut out = Chunk::default();
     let mut seen = Vec::new();
     for record in records_of(records) {
         let (opcode, body) = record?;
-        if opcode != op::MESSAGE {
+        if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
             continue;
         }
-        let Record::Message { header, data } = mcap::parse_record(opcode, body)? else {
-            unreachable!("parse_record keeps the opcode's record type")
-        };
-        let garbled = |topic: &str, e: serde_json::Error| {
-            ReadError::Content(format!(
-                "message {} on {topic} (log time {} ns) is not a valid {} message: {e}",
-                header.sequence,
-                header.log_time,
-                if topic == crate::STEP_TOPIC {
-                    "pst.Step"
-                } else {
-                    "pst.Episode"
-                },
-            ))
-        };
-        match topics.get(header.channel_id) {
-            Some(Topic::Step) => {
-                let start = out.rows.len();
-                out.rows.resize(start + row_width, 0.0);
-                let step = StepSeed {
-                    layout,
-                    widths,
-                    row: &mut out.rows[start..],
-                    seen: &mut seen,
-                };
-                let mut json = serde_json::Deserializer::from_slice(&data);
-                let ids = step
-                    .deserialize(&mut json)
-                    .and_then(|ids| json.end().map(|()| ids))
-                    .map_err(|e| garbled(crate::STEP_TOPIC, e))?;
-                out.steps.push(ids);
+        match mcap::parse_record(opcode, body)? {
+            Record::Schema { header, .. } => {
+                topics.add_schema(header.clone())?;
+                out.schemas.push(header);
             }
-            Some(Topic::Episode) => {
-                let record: EpisodeRecord =
-                    serde_json::from_slice(&data).map_err(|e| garbled(crate::EPISODE_TOPIC, e))?;
-                let meta = record.meta.get();
-                if !meta.starts_with('{') {
-                    return Err(garbled(
-                        crate::EPISODE_TOPIC,
-                        de::Error::custom(format!("meta: expected a JSON object, got {meta}")),
-                    ));
-                }
-                let info = EpisodeInfo {
-                    length: usize::try_from(record.length).unwrap_or(usize::MAX),
-                    init: record.init,
-                    success: record.success,
-                    meta: meta.to_string(),
-                };
-                out.episodes.push((record.episode, info));
+            Record::Channel(channel) => {
+                topics.add_channel(channel.clone())?;
+                out.channels.push(channel);
             }
-            None => {}
+            Record::Message { header, data } => match topics.get(header.channel_id) {
+                Topic::Unknown => out.late.push((header, data.into_owned())),
+                topic => message(&header, &data, topic, layout, &mut out.messages, &mut seen)?,
+            },
+            _ => unreachable!("parse_record keeps the opcode's record type"),
         }
     }
     Ok(out)
+}
+
+/// The messages the chunks held back, decoded now that `topics` has every channel.
+pub(crate) fn late(
+    chunks: &[Chunk],
+    topics: &Topics,
+    layout: &Layout,
+) -> Result<Messages, ReadError> {
+    let mut out = Messages::default();
+    let mut seen = Vec::new();
+    for (header, data) in chunks.iter().flat_map(|c| &c.late) {
+        message(
+            header,
+            data,
+            topics.get(header.channel_id),
+            layout,
+            &mut out,
+            &mut seen,
+        )?;
+    }
+    Ok(out)
+}
+
+/// Decodes one message of channel topic `topic` into `out` (nothing for another topic's).
+fn message(
+    header: &MessageHeader,
+    data: &[u8],
+    topic: Topic,
+    layout: &Layout,
+    out: &mut Messages,
+    seen: &mut Vec<bool>,
+) -> Result<(), ReadError> {
+    let garbled = |topic: &str, schema: &str, e: serde_json::Error| {
+        ReadError::Content(format!(
+            "message {} on {topic} (log time {} ns) is not a valid {schema} message: {e}",
+            header.sequence, header.log_time,
+        ))
+    };
+    match topic {
+        Topic::Step => {
+            let widths = layout.step_widths();
+            let start = out.rows.len();
+            out.rows.resize(start + widths.iter().sum::<usize>(), 0.0);
+            let step = StepSeed {
+                layout,
+                widths,
+                row: &mut out.rows[start..],
+                seen,
+            };
+            let mut json = serde_json::Deserializer::from_slice(data);
+            let ids = step
+                .deserialize(&mut json)
+                .and_then(|ids| json.end().map(|()| ids))
+                .map_err(|e| garbled(STEP_TOPIC, "pst.Step", e))?;
+            out.steps.push(ids);
+        }
+        Topic::Episode => {
+            let record: EpisodeRecord = serde_json::from_slice(data)
+                .map_err(|e| garbled(EPISODE_TOPIC, "pst.Episode", e))?;
+            let meta = record.meta.get();
+            if !meta.starts_with('{') {
+                let e = de::Error::custom(format!("meta: expected a JSON object, got {meta}"));
+                return Err(garbled(EPISODE_TOPIC, "pst.Episode", e));
+            }
+            let info = EpisodeInfo {
+                length: usize::try_from(record.length).unwrap_or(usize::MAX),
+                init: record.init,
+                success: record.success,
+                meta: meta.to_string(),
+            };
+            out.episodes.push((record.episode, info));
+        }
+        Topic::Other | Topic::Unknown => {}
+    }
+    Ok(())
 }
 
 #[derive(Deserialize)]
