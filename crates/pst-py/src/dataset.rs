@@ -95,7 +95,7 @@ pub struct DatasetArrays {
     meta_json: Vec<String>,
 }
 
-fn pose(name: &str) -> PyResult<Pose> {
+fn pose_group(name: &str) -> PyResult<Pose> {
     Pose::from_name(name).ok_or_else(|| {
         PyValueError::new_err(format!("pose: expected 'SE2' or 'SE3', got {name:?}"))
     })
@@ -150,7 +150,7 @@ impl DatasetArrays {
         success: Bound<'_, PyArray1<bool>>,
         meta_json: Vec<String>,
     ) -> PyResult<Self> {
-        let group = self::pose(&pose)?;
+        let group = pose_group(&pose)?;
         let (p, q) = (group.dim(), group.point_dim());
         let counts = lengths.to_vec()?;
         if counts.iter().any(|&l| l < 0) {
@@ -221,7 +221,7 @@ impl DatasetArrays {
             pst_version: self.pst_version.clone(),
             format_version: self.format_version,
             layout: Layout {
-                pose: pose(&self.pose)?,
+                pose: pose_group(&self.pose)?,
                 entities: self.entity_names.clone(),
                 targets: self.target_names.clone(),
                 extras: self.extra_names.clone(),
