@@ -4,6 +4,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use numpy::npyffi::{self, npy_intp, PY_ARRAY_API};
 use numpy::{Element, PyArrayDescrMethods, PyArrayDyn};
+use pst_diffik::DiffIkError;
 use pst_pusht_sim::SimError;
 use pst_transforms::error::shape_string;
 use pst_transforms::TransformError;
@@ -19,6 +20,8 @@ pub trait Refusal: std::fmt::Display {
 }
 
 impl Refusal for TransformError {}
+
+impl Refusal for DiffIkError {}
 
 impl Refusal for SimError {
     fn is_memory(&self) -> bool {

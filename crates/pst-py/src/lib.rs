@@ -2,6 +2,7 @@
 //! binding file; every call passes `gate::gate`, which releases the GIL, catches
 //! panics and maps errors to Python exceptions.
 
+mod diffik;
 mod gate;
 mod pusht;
 mod transforms;
@@ -13,5 +14,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     transforms::register(m)?;
     pusht::register(m)?;
+    diffik::register(m)?;
     Ok(())
 }
