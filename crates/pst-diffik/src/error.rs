@@ -3,7 +3,11 @@
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum DiffIkError {
     #[error("{name}: expected {expected}, got {got}")]
-    Shape { name: &'static str, expected: String, got: String },
+    Shape {
+        name: &'static str,
+        expected: String,
+        got: String,
+    },
     #[error("{name}: {reason}")]
     Value { name: &'static str, reason: String },
     /// Clarabel refused the problem or stopped before converging.
@@ -11,19 +15,36 @@ pub enum DiffIkError {
     Solver(String),
     /// An error of row `row` of a batch.
     #[error("row {row}: {source}")]
-    Row { row: usize, source: Box<DiffIkError> },
+    Row {
+        row: usize,
+        source: Box<DiffIkError>,
+    },
 }
 
 impl DiffIkError {
-    pub(crate) fn shape(name: &'static str, expected: impl Into<String>, got: impl Into<String>) -> Self {
-        Self::Shape { name, expected: expected.into(), got: got.into() }
+    pub(crate) fn shape(
+        name: &'static str,
+        expected: impl Into<String>,
+        got: impl Into<String>,
+    ) -> Self {
+        Self::Shape {
+            name,
+            expected: expected.into(),
+            got: got.into(),
+        }
     }
 
     pub(crate) fn value(name: &'static str, reason: impl Into<String>) -> Self {
-        Self::Value { name, reason: reason.into() }
+        Self::Value {
+            name,
+            reason: reason.into(),
+        }
     }
 
     pub(crate) fn at_row(self, row: usize) -> Self {
-        Self::Row { row, source: Box::new(self) }
+        Self::Row {
+            row,
+            source: Box::new(self),
+        }
     }
 }

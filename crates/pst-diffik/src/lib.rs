@@ -63,27 +63,48 @@ impl DiffIk {
         }
         for (name, v) in [("q_max", &q_max), ("v_max", &v_max)] {
             if v.len() != n {
-                return Err(DiffIkError::shape(name, format!("({n},)"), format!("({},)", v.len())));
+                return Err(DiffIkError::shape(
+                    name,
+                    format!("({n},)"),
+                    format!("({},)", v.len()),
+                ));
             }
         }
-        if let Some(i) = (0..n).find(|&i| !(q_min[i].is_finite() && q_max[i].is_finite() && q_min[i] < q_max[i])) {
+        if let Some(i) =
+            (0..n).find(|&i| !(q_min[i].is_finite() && q_max[i].is_finite() && q_min[i] < q_max[i]))
+        {
             return Err(DiffIkError::value(
                 "q_min",
-                format!("joint {i}: expected finite limits with q_min < q_max, got [{}, {}]", q_min[i], q_max[i]),
+                format!(
+                    "joint {i}: expected finite limits with q_min < q_max, got [{}, {}]",
+                    q_min[i], q_max[i]
+                ),
             ));
         }
         if let Some(i) = v_max.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(DiffIkError::value("v_max", format!("joint {i}: expected a finite speed > 0, got {}", v_max[i])));
+            return Err(DiffIkError::value(
+                "v_max",
+                format!("joint {i}: expected a finite speed > 0, got {}", v_max[i]),
+            ));
         }
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(DiffIkError::value("dt", format!("expected a finite period > 0, got {dt}")));
+            return Err(DiffIkError::value(
+                "dt",
+                format!("expected a finite period > 0, got {dt}"),
+            ));
         }
         if task_weights.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
-            return Err(DiffIkError::value("task_weights", format!("expected finite weights >= 0, got {task_weights:?}")));
+            return Err(DiffIkError::value(
+                "task_weights",
+                format!("expected finite weights >= 0, got {task_weights:?}"),
+            ));
         }
         for (name, w) in [("posture_weight", posture_weight), ("damping", damping)] {
             if !(w.is_finite() && w >= 0.0) {
-                return Err(DiffIkError::value(name, format!("expected a finite number >= 0, got {w}")));
+                return Err(DiffIkError::value(
+                    name,
+                    format!("expected a finite number >= 0, got {w}"),
+                ));
             }
         }
         if posture_weight + damping <= 0.0 {
@@ -92,7 +113,15 @@ impl DiffIk {
                 "posture_weight + damping must be > 0, or a redundant or singular arm has no unique step",
             ));
         }
-        Ok(Self { q_min, q_max, v_max, dt, task_weights, posture_weight, damping })
+        Ok(Self {
+            q_min,
+            q_max,
+            v_max,
+            dt,
+            task_weights,
+            posture_weight,
+            damping,
+        })
     }
 
     /// Number of joints.
@@ -118,7 +147,14 @@ impl DiffIk {
     /// `jac (6 * n)` is row-major `(6, n)`; `site (7)` and `target (7)` are poses
     /// `x, y, z, qw, qx, qy, qz` (unit quaternions); `q (n)` the joint positions and
     /// `posture (n)` the rest posture.
-    pub fn solve(&self, jac: &[f64], site: &[f64], target: &[f64], q: &[f64], posture: &[f64]) -> Result<Vec<f64>, DiffIkError> {
+    pub fn solve(
+        &self,
+        jac: &[f64],
+        site: &[f64],
+        target: &[f64],
+        q: &[f64],
+        posture: &[f64],
+    ) -> Result<Vec<f64>, DiffIkError> {
         let n = self.dof();
         check_len("jac", jac, 6 * n, &format!("(6, {n})"))?;
         check_len("site", site, 7, "(7,)")?;
@@ -129,7 +165,13 @@ impl DiffIk {
         self.solve_qp(jac, &error, q, posture)
     }
 
-    fn solve_qp(&self, jac: &[f64], error: &[f64; 6], q: &[f64], posture: &[f64]) -> Result<Vec<f64>, DiffIkError> {
+    fn solve_qp(
+        &self,
+        jac: &[f64],
+        error: &[f64; 6],
+        q: &[f64],
+        posture: &[f64],
+    ) -> Result<Vec<f64>, DiffIkError> {
         let n = self.dof();
         let w = &self.task_weights;
         // Hessian JᵀWJ + (w_post + μ) I, upper triangle in column-major order (Clarabel's CSC).
@@ -165,25 +207,29 @@ impl DiffIk {
             (0..n).flat_map(|_| [1.0, -1.0]).collect(),
         );
         let b: Vec<f64> = hi.iter().copied().chain(lo.iter().map(|l| -l)).collect();
-        // The weakly weighted directions (posture, damping) have curvatures near 1e-4: at
-        // Clarabel's default gap tolerance (1e-8) their components could be centimetres off.
         let settings = DefaultSettingsBuilder::default()
             .verbose(false)
-            .tol_gap_abs(1e-13)
-            .tol_gap_rel(1e-13)
-            .tol_feas(1e-12)
-            .tol_ktratio(1e-10)
             .build()
-            .expect("the settings are valid");
+            .expect("the default settings are valid");
         let mut solver = DefaultSolver::new(&p, &lin, &a, &b, &[NonnegativeConeT(2 * n)], settings)
             .map_err(|e| DiffIkError::Solver(format!("{e}")))?;
         solver.solve();
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            status => return Err(DiffIkError::Solver(format!("Clarabel stopped with status {status:?}"))),
+            status => {
+                return Err(DiffIkError::Solver(format!(
+                    "Clarabel stopped with status {status:?}"
+                )))
+            }
         }
         // The interior point stays within its tolerance of the box; clamp onto it exactly.
-        Ok(solver.solution.x.iter().zip(lo.iter().zip(&hi)).map(|(x, (l, h))| x.clamp(*l, *h)).collect())
+        Ok(solver
+            .solution
+            .x
+            .iter()
+            .zip(lo.iter().zip(&hi))
+            .map(|(x, (l, h))| x.clamp(*l, *h))
+            .collect())
     }
 
     /// `solve` for N problems in parallel: `jac (N * 6 * n)`, `site (N * 7)`, `target (N * 7)`,
@@ -207,7 +253,13 @@ impl DiffIk {
         check_len("out", out, batch * n, &format!("({batch}, {n})"))?;
         out.par_chunks_mut(n).enumerate().try_for_each(|(i, row)| {
             let dq = self
-                .solve(&jac[i * 6 * n..(i + 1) * 6 * n], &site[i * 7..(i + 1) * 7], &target[i * 7..(i + 1) * 7], &q[i * n..(i + 1) * n], posture)
+                .solve(
+                    &jac[i * 6 * n..(i + 1) * 6 * n],
+                    &site[i * 7..(i + 1) * 7],
+                    &target[i * 7..(i + 1) * 7],
+                    &q[i * n..(i + 1) * n],
+                    posture,
+                )
                 .map_err(|e| e.at_row(i))?;
             row.copy_from_slice(&dq);
             Ok(())
@@ -217,10 +269,17 @@ impl DiffIk {
 
 fn check_len(name: &'static str, v: &[f64], len: usize, expected: &str) -> Result<(), DiffIkError> {
     if v.len() != len {
-        return Err(DiffIkError::shape(name, format!("{expected} = {len} numbers"), format!("{} numbers", v.len())));
+        return Err(DiffIkError::shape(
+            name,
+            format!("{expected} = {len} numbers"),
+            format!("{} numbers", v.len()),
+        ));
     }
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(DiffIkError::value(name, format!("non-finite value at flat index {i}")));
+        return Err(DiffIkError::value(
+            name,
+            format!("non-finite value at flat index {i}"),
+        ));
     }
     Ok(())
 }

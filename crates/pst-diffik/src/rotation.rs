@@ -11,7 +11,10 @@ fn unit_quat(name: &'static str, pose: &[f64]) -> Result<UnitQuaternion<f64>, Di
     let q = Quaternion::new(pose[3], pose[4], pose[5], pose[6]);
     let norm = q.norm();
     if (norm - 1.0).abs() > QUAT_TOL {
-        return Err(DiffIkError::value(name, format!("quaternion has norm {norm:.6}, expected 1")));
+        return Err(DiffIkError::value(
+            name,
+            format!("quaternion has norm {norm:.6}, expected 1"),
+        ));
     }
     Ok(UnitQuaternion::new_normalize(q))
 }
@@ -23,7 +26,14 @@ pub(crate) fn pose_error(site: &[f64], target: &[f64]) -> Result<[f64; 6], DiffI
     let qs = unit_quat("site", site)?;
     let qt = unit_quat("target", target)?;
     let rot: Vector3<f64> = (qt * qs.inverse()).scaled_axis();
-    Ok([target[0] - site[0], target[1] - site[1], target[2] - site[2], rot[0], rot[1], rot[2]])
+    Ok([
+        target[0] - site[0],
+        target[1] - site[1],
+        target[2] - site[2],
+        rot[0],
+        rot[1],
+        rot[2],
+    ])
 }
 
 #[cfg(test)]
@@ -47,6 +57,10 @@ mod tests {
         let site = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
         let target = [0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 0.0];
         let err = pose_error(&site, &target).unwrap_err();
-        assert!(err.to_string().starts_with("target: quaternion has norm 0.5"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("target: quaternion has norm 0.5"),
+            "{err}"
+        );
     }
 }

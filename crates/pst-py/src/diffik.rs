@@ -3,7 +3,9 @@
 //! Arrays are C-contiguous float64 (the Python wrapper in `pst.envs.aloha` makes them so).
 
 use numpy::ndarray::Dimension;
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use numpy::{
+    IntoPyArray, PyArray2, PyReadonlyArray, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+};
 use numpy::{PyArrayMethods, PyUntypedArrayMethods};
 use pst_diffik::DiffIk;
 use pyo3::exceptions::PyValueError;
@@ -12,13 +14,19 @@ use pyo3::prelude::*;
 use crate::gate::{gate, refused};
 
 fn slice<'a, D: Dimension>(name: &str, a: &'a PyReadonlyArray<'_, f64, D>) -> PyResult<&'a [f64]> {
-    a.as_slice()
-        .map_err(|_| PyValueError::new_err(format!("{name}: expected a C-contiguous float64 array")))
+    // `as_slice` also accepts Fortran-ordered arrays, whose buffer would be read transposed.
+    let refuse = || PyValueError::new_err(format!("{name}: expected a C-contiguous float64 array"));
+    if !a.is_c_contiguous() {
+        return Err(refuse());
+    }
+    a.as_slice().map_err(|_| refuse())
 }
 
 fn check_shape(name: &str, got: &[usize], expected: &[usize], text: &str) -> PyResult<()> {
     if got != expected {
-        return Err(PyValueError::new_err(format!("{name}: expected shape {text}, got {got:?}")));
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape {text}, got {got:?}"
+        )));
     }
     Ok(())
 }
@@ -42,8 +50,16 @@ impl PyDiffIk {
         posture_weight: f64,
         damping: f64,
     ) -> PyResult<Self> {
-        let inner = DiffIk::new(q_min, q_max, v_max, dt, task_weights, posture_weight, damping)
-            .map_err(refused)?;
+        let inner = DiffIk::new(
+            q_min,
+            q_max,
+            v_max,
+            dt,
+            task_weights,
+            posture_weight,
+            damping,
+        )
+        .map_err(refused)?;
         Ok(Self { inner })
     }
 
@@ -66,9 +82,19 @@ impl PyDiffIk {
         let n = self.inner.dof();
         let batch = q.shape()[0];
         check_shape("q", q.shape(), &[batch, n], &format!("(N, {n})"))?;
-        check_shape("jac", jac.shape(), &[batch, 6, n], &format!("({batch}, 6, {n})"))?;
+        check_shape(
+            "jac",
+            jac.shape(),
+            &[batch, 6, n],
+            &format!("({batch}, 6, {n})"),
+        )?;
         check_shape("site", site.shape(), &[batch, 7], &format!("({batch}, 7)"))?;
-        check_shape("target", target.shape(), &[batch, 7], &format!("({batch}, 7)"))?;
+        check_shape(
+            "target",
+            target.shape(),
+            &[batch, 7],
+            &format!("({batch}, 7)"),
+        )?;
         check_shape("posture", posture.shape(), &[n], &format!("({n},)"))?;
         let (jac, site, target, q, posture) = (
             slice("jac", &jac)?,
@@ -80,7 +106,9 @@ impl PyDiffIk {
         let inner = &self.inner;
         let out = gate(py, || {
             let mut out = vec![0.0; batch * n];
-            inner.solve_batch(jac, site, target, q, posture, &mut out).map(|()| out)
+            inner
+                .solve_batch(jac, site, target, q, posture, &mut out)
+                .map(|()| out)
         })?;
         out.into_pyarray(py).reshape([batch, n])
     }

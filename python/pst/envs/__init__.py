@@ -10,6 +10,8 @@ _gym.register(id="pst/RustPushT-v0", entry_point="pst.envs.pusht:RustPushTEnv")
 # does not import MuJoCo. Both envs truncate themselves at their task's horizon.
 _gym.register(id="pst/MetaWorldPickPlace-v0", entry_point="pst.envs.metaworld.pickplace:MetaWorldPickPlaceEnv")
 _gym.register(id="pst/MetaWorldAssembly-v0", entry_point="pst.envs.metaworld.assembly:MetaWorldAssemblyEnv")
+# The paper's real-robot PushT on a simulated ALOHA arm (pst.envs.aloha_pusht); it truncates itself.
+_gym.register(id="pst/AlohaPushT-v0", entry_point="pst.envs.aloha_pusht:AlohaPushTEnv")
 
 from pst.envs.pusht import PushTExpert, RustPushTEnv, RustPushTVec, sample_initial_poses  # noqa: E402
 

@@ -32,8 +32,13 @@ EPISODE_KEYS = (
     "initial_distance",
     "success",
     "progress",
+    "distance_moved",
+    "relative_distance_moved",
 )
-"""The keys of every record in results.json's `episodes`."""
+"""The keys of every record in results.json's `episodes`. `distance_moved` is how much closer to
+the goal the object ended than it started (`initial_distance - final_distance`, the task's length
+unit) and `relative_distance_moved` that as a share of `initial_distance` (0 where that is 0):
+the paper's real-world metrics, per episode."""
 
 METRICS = ("final_reward", "success", "progress")
 """What the summary table reports, per split, as mean ± std across seeds."""
@@ -76,9 +81,42 @@ def episode_records(
             "initial_distance": float(result.initial_distance[i]),
             "success": bool(result.success[i]),
             "progress": float(result.progress[i]),
+            "distance_moved": float(result.initial_distance[i] - result.final_distance[i]),
+            "relative_distance_moved": _relative_moved(result.initial_distance[i], result.final_distance[i]),
         }
         for i in range(n)
     ]
+
+
+def _relative_moved(initial: float, final: float) -> float:
+    return float((initial - final) / initial) if initial > 0 else 0.0
+
+
+REAL_WORLD_METRICS = (
+    ("final_distance", "mean dist. at termination"),
+    ("distance_moved", "mean dist. moved towards goal"),
+    ("relative_distance_moved", "mean rel. dist. moved towards goal"),
+)
+"""The paper's real-world table (its PushT-Real evaluation): record key and row label."""
+
+
+def real_world_markdown(records: list[dict]) -> str:
+    """The paper's real-world metrics as its table lays them out: one column per space, one row
+    per metric, each the mean over every seed's ID and OOD episodes together (the paper's 15 ID +
+    15 OOD rollouts of one seed), then per split."""
+    found = variants(records)
+    header = "| metric | " + " | ".join(variant_label(s, lam, records) for s, lam in found) + " |"
+    lines = [header, "|---" * (len(found) + 1) + "|"]
+    for split in (None, "id", "ood"):
+        for key, label in REAL_WORLD_METRICS:
+            cells = []
+            for space, lam in found:
+                rows = _select(records, space, lam, split)
+                value = float(np.mean([r[key] for r in rows])) if rows else float("nan")
+                cells.append(f"{100 * value:.2f}%" if key.startswith("relative") else f"{value:.4f}")
+            where = "" if split is None else f" ({split.upper()})"
+            lines.append(f"| {label}{where} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 def _space_order(space: str) -> int:
@@ -285,6 +323,14 @@ def render_report(results: dict[str, Any], figures: dict[str, str]) -> str:
         "(1: solved, 0: no progress, negative: the object ended farther from the goal).",
         "",
     ]
+    if results.get("episodes"):
+        parts += [
+            "The paper's real-world metrics (distances in the task's length unit; the object's distance "
+            "to the goal at the last step, and how much closer it ended than it started):",
+            "",
+            real_world_markdown(results["episodes"]),
+            "",
+        ]
     choice = results.get("lam_choice")
     if choice:
         parts += [lambda_paragraph(choice), ""]

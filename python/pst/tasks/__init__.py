@@ -13,6 +13,7 @@ _TASKS = {
     "rust-pusht": "pst.tasks.pusht:RustPushTTask",
     "metaworld-pickplace": "pst.tasks.metaworld:PickPlaceTask",
     "metaworld-assembly": "pst.tasks.metaworld:AssemblyTask",
+    "aloha-pusht": "pst.tasks.aloha_pusht:AlohaPushTTask",
 }
 
 TASK_NAMES = tuple(_TASKS)

@@ -1,0 +1,211 @@
+"""`aloha-pusht`: the paper's real-robot PushT (PushT-Real) as a pipeline task, on the simulated
+single ALOHA arm of `pst/AlohaPushT-v0` (pst.envs.aloha_pusht; docs/ALOHA_PUSHT.md).
+
+Lengths are metres, angles radians. Initial states are the T's `(x, y, yaw)`: its keypoint
+position and heading, as the env's reset option takes them. ID starts are uniform in the
+paper's ID rectangle, OOD starts uniform in its OOD rectangle minus the ID one; the heading is
+uniform in [0, 2π). Starts whose keypoint lies within `MIN_START_DISTANCE` of the target are
+redrawn (already solved, and the relative distance moved is undefined there).
+
+`ood_distance` is the largest normalised outward excess over the four sides of the ID
+rectangle (as for the Meta-World tasks): 0 inside, 1 on the OOD rectangle's edge.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pst.data.dataset import Layout
+from pst.data.episode import Episode
+from pst.envs import aloha_pusht as env_mod
+from pst.envs.splits import Split, check_split
+from pst.tasks.base import BatchEnv, Task
+from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+DEMO_TAIL = 20
+"""Steps a demonstration goes on after its first success (then it ends): evaluation scores the
+last step, so the demonstrations show the T left at the target."""
+MIN_START_DISTANCE = 0.05
+"""Starts with the keypoint closer than this to the target (metres) are redrawn."""
+
+
+class AlohaPushTTask(Task):
+    """Push the T to the fixed target with one ALOHA arm, under tracker noise and actuation error."""
+
+    name = "aloha-pusht"
+    layout = Layout(
+        pose="SE3",
+        entities=("t",),
+        targets=("target",),
+        extras=("gripper",),
+        actions=("x", "y", "z", "qw", "qx", "qy", "qz", "gripper"),
+        init=("x", "y", "yaw"),
+        dt=env_mod.CONTROL_DT,
+    )
+    spec = TaskSpec(
+        horizon=env_mod.HORIZON,
+        n_demos=200,
+        # The paper's 15 ID + 15 OOD hardware rollouts; the default profile evaluates far more.
+        n_eval_id=15,
+        n_eval_ood=15,
+        default_lam=0.225,
+        # The paper's action space: the absolute EE pose (position, quaternion) and the normalised
+        # gripper; T1 and T2 use the whole EE pose as their frame.
+        space=SpaceTemplate(dim=3, frame="full", action="absolute", rotation="quat", action_extra_names=("gripper",)),
+        paper={
+            # The paper trains no MLP on the robot: PushT's simulated recipe.
+            "mlp": PaperRecipe(epochs=1200, batch_size=1024, seeds=8),
+            # Its PushT-Real column: T_A,p 16, T_A,e 6, 1750 epochs, attention dropout 0.1, DDIM with
+            # 16 inference steps (100 in training), one seed.
+            "diffusion": PaperRecipe(
+                epochs=1750,
+                batch_size=256,
+                seeds=1,
+                policy={
+                    "chunk": 16,
+                    "n_action_steps": 6,
+                    "attn_dropout": 0.1,
+                    "sampler": "ddim",
+                    "num_inference_steps": 16,
+                },
+            ),
+        },
+        quick={
+            "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3, eval_id=100, eval_ood=450),
+            "diffusion": QuickProfile(epochs=100, batch_size=256, seeds=1, eval_id=100, eval_ood=450),
+        },
+    )
+
+    def params(self) -> dict:
+        return {
+            **super().params(),
+            "target": env_mod.TARGET.tolist(),
+            "success_distance": env_mod.SUCCESS_DISTANCE,
+            "id_rectangle": [env_mod.ID_LOW.tolist(), env_mod.ID_HIGH.tolist()],
+            "ood_rectangle": [env_mod.OOD_LOW.tolist(), env_mod.OOD_HIGH.tolist()],
+            "realism": _realism_params(),
+            "demo_tail": DEMO_TAIL,
+        }
+
+    def _check_inits(self, inits: np.ndarray) -> np.ndarray:
+        arr = np.asarray(inits, dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise ValueError(f"inits: expected T poses of shape (n, 3) = (x, y, yaw), got {arr.shape}")
+        if not np.isfinite(arr).all():
+            raise ValueError("inits: contains non-finite values")
+        return arr
+
+    def sample_initial_states(self, split: Split, n: int, seed: int) -> np.ndarray:
+        """`(n, 3)` starts of `split`, the same for the same seed (rejection sampling)."""
+        check_split(split)
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValueError(f"n: expected an int >= 0, got {n!r}")
+        rng = np.random.default_rng(seed)
+        low, high = (env_mod.ID_LOW, env_mod.ID_HIGH) if split == "id" else (env_mod.OOD_LOW, env_mod.OOD_HIGH)
+        out = np.empty((0, 3))
+        while len(out) < n:
+            m = 2 * (n - len(out)) + 8
+            cand = np.concatenate((rng.uniform(low, high, (m, 2)), rng.uniform(0.0, 2 * math.pi, (m, 1))), axis=1)
+            keep = np.linalg.norm(cand[:, :2] - env_mod.TARGET, axis=1) >= MIN_START_DISTANCE
+            if split == "ood":
+                keep &= self.ood_distance(cand) > 0.0
+            out = np.concatenate((out, cand[keep]))
+        return out[:n]
+
+    def ood_distance(self, inits: np.ndarray) -> np.ndarray:
+        """`(n,)` the scaled Chebyshev excess over the ID rectangle (module docstring)."""
+        xy = self._check_inits(inits)[:, :2]
+        below = (env_mod.ID_LOW - xy) / (env_mod.ID_LOW - env_mod.OOD_LOW)
+        above = (xy - env_mod.ID_HIGH) / (env_mod.OOD_HIGH - env_mod.ID_HIGH)
+        return np.maximum(np.maximum(below, above).max(axis=1), 0.0)
+
+    def object_position(self, inits: np.ndarray) -> np.ndarray:
+        """`(n, 2)` the T's start `x, y` in metres."""
+        return self._check_inits(inits)[:, :2].copy()
+
+    def draw_id_region(self, ax: Axes) -> None:
+        """The ID rectangle in red."""
+        from matplotlib.patches import Rectangle
+
+        w, h = env_mod.ID_HIGH - env_mod.ID_LOW
+        ax.add_patch(Rectangle(tuple(env_mod.ID_LOW), w, h, fill=False, edgecolor="red", linewidth=1.5))
+
+    def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
+        """One env per row of `inits` in worker processes (pst.envs.process_pool), reset to it,
+        its noise seeded by the start (`noise_seed`): a start sees the same noise in every run."""
+        from pst.envs.process_pool import ProcessBatchEnv
+
+        inits = self._check_inits(inits)
+        options = [{"object_pose": tuple(map(float, p)), "noise_seed": noise_seed(p)} for p in inits]
+        return ProcessBatchEnv(env_mod.AlohaPushTEnv, options)
+
+    def collect_demos(self, n: int, seed: int) -> list[Episode]:
+        """`n` expert episodes (`expert_episodes`) from `sample_initial_states("id", n, seed)`."""
+        return self.expert_episodes(self.sample_initial_states("id", n, seed), seed)
+
+    def expert_episodes(self, inits: np.ndarray, seed: int) -> list[Episode]:
+        """One expert episode per start of `inits (n, 3)`, stepped together across processes.
+        Each ends `DEMO_TAIL` steps after its first success or at the horizon; all are kept,
+        with `success` recorded. The expert is deterministic and each start's noise is seeded by
+        the start (`make_batch_env`); `seed` is recorded."""
+        from tqdm import tqdm
+
+        from pst.transforms.observation import Observation
+
+        inits = self._check_inits(inits)
+        n = len(inits)
+        if n < 1:
+            raise ValueError("inits: expected at least one start, got none")
+        env = self.make_batch_env(inits)
+        try:
+            obs = env.reset()
+            history, actions, rewards = [], [], []
+            length = np.full(n, self.spec.horizon)
+            first = np.full(n, -1)
+            with tqdm(total=self.spec.horizon, desc=f"{self.name} expert", unit="step", leave=False) as bar:
+                for t in range(self.spec.horizon):
+                    action = env_mod.expert(obs)
+                    history.append(obs)
+                    obs, reward, info = env.step(action)
+                    actions.append(action)
+                    rewards.append(reward)
+                    newly = info["is_success"] & (first < 0)
+                    first[newly] = t
+                    length[newly] = np.minimum(t + 1 + DEMO_TAIL, self.spec.horizon)
+                    bar.update()
+                    if t + 1 >= length.max():
+                        break
+        finally:
+            env.close()
+        structured = Observation.stack(history, axis=1)
+        actions_, rewards_ = np.stack(actions, axis=1), np.stack(rewards, axis=1)
+        return [
+            Episode(
+                obs=structured[i, : length[i]],
+                actions=actions_[i, : length[i]],
+                rewards=rewards_[i, : length[i]],
+                init=inits[i],
+                success=bool(first[i] >= 0),
+                meta={"seed": seed, "index": i, "first_success_step": int(first[i])},
+            )
+            for i in range(n)
+        ]
+
+
+def noise_seed(init: np.ndarray) -> int:
+    """The seed of the tracker and actuation noise of the episode from `init (3,)`: a checksum of
+    its float64 bytes, so the same start draws the same noise whichever batch it is in."""
+    return zlib.crc32(np.ascontiguousarray(init, dtype=np.float64).tobytes())
+
+
+def _realism_params() -> dict:
+    import dataclasses
+
+    return dataclasses.asdict(env_mod.Realism())
