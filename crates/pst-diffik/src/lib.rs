@@ -251,7 +251,7 @@ impl DiffIk {
         check_len("target", target, batch * 7, &format!("({batch}, 7)"))?;
         check_len("posture", posture, n, &format!("({n},)"))?;
         check_len("out", out, batch * n, &format!("({batch}, {n})"))?;
-        out.par_chunks_mut(n).enumerate().try_for_each(|(i, row)| {
+        let solve_row = |(i, row): (usize, &mut [f64])| -> Result<(), DiffIkError> {
             let dq = self
                 .solve(
                     &jac[i * 6 * n..(i + 1) * 6 * n],
@@ -263,7 +263,13 @@ impl DiffIk {
                 .map_err(|e| e.at_row(i))?;
             row.copy_from_slice(&dq);
             Ok(())
-        })
+        };
+        // One problem (an env's own step) is solved in the calling thread: handing it to
+        // rayon's pool costs more than the solve.
+        if batch == 1 {
+            return solve_row((0, out));
+        }
+        out.par_chunks_mut(n).enumerate().try_for_each(solve_row)
     }
 }
 

@@ -225,18 +225,17 @@ def _compiled() -> mujoco.MjModel:
     return spec.compile()
 
 
-def _rotvec_to_quat(v: np.ndarray) -> np.ndarray:
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-12:
-        return np.array([1.0, 0.0, 0.0, 0.0])
-    return np.concatenate(([math.cos(angle / 2)], math.sin(angle / 2) * v / angle))
+def _positive_w(q: np.ndarray) -> np.ndarray:
+    # pst.transforms.rotations.canonical_quat for one quaternion, without its batching overhead.
+    return -q if q[0] < 0 else q
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
-    if np.dot(q0, q1) < 0:
-        q1 = -q1
-    dot = min(float(np.dot(q0, q1)), 1.0)
-    theta = math.acos(dot)
+    """The unit quaternion a share `t` of the way from `q0` to `q1` (either sign of `q1`)."""
+    dot = float(q0 @ q1)
+    if dot < 0:
+        q1, dot = -q1, -dot
+    theta = math.acos(min(dot, 1.0))
     if theta < 1e-9:
         return q1.copy()
     s = math.sin(theta)
@@ -294,7 +293,8 @@ def observation_space() -> spaces.Dict:
 
 def t_pose(x: float, y: float, yaw: float) -> np.ndarray:
     """The T's free-joint pose `(7,)` lying on the table with its keypoint at `x, y`."""
-    return np.concatenate(([x, y, T_HEIGHT / 2], quat_of_yaw(yaw)))
+    half = 0.5 * math.remainder(yaw, 2 * math.pi)
+    return np.array([x, y, T_HEIGHT / 2, math.cos(half), 0.0, 0.0, math.sin(half)])
 
 
 class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
@@ -318,6 +318,9 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
             raise ValueError(f"realism: expected a Realism, got {type(realism).__name__}")
         self.render_mode = render_mode
         self.realism = realism or Realism()
+        r = self.realism
+        self._alpha = 1.0 if r.actuation_lag == 0 else 1.0 - math.exp(-CONTROL_DT / r.actuation_lag)
+        self._tracker_std = np.array([r.tracker_position_std, r.tracker_position_std, r.tracker_yaw_std])
         self.model = _compiled()
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -359,7 +362,7 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         """The pusher site's pose `(7,)` now."""
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._site])
-        return np.concatenate((self.data.site_xpos[self._site], canonical_quat(quat)))
+        return np.concatenate((self.data.site_xpos[self._site], _positive_w(quat)))
 
     def arm_q(self) -> np.ndarray:
         return self.data.qpos[self._arm_qpos].copy()
@@ -431,19 +434,20 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         r = self.realism
         rng = self.np_random
         target_pos = np.clip(a[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
-        target_quat = canonical_quat(a[3:7] / np.linalg.norm(a[3:7]))
-        self._gripper = float(np.clip(a[7], 0.0, 1.0))
+        target_quat = a[3:7] / math.sqrt(float(a[3:7] @ a[3:7]))
+        self._gripper = min(max(float(a[7]), 0.0), 1.0)
         # Actuation: the arm takes up the command with a first-order lag, plus noise.
-        alpha = 1.0 if r.actuation_lag == 0 else 1.0 - math.exp(-CONTROL_DT / r.actuation_lag)
-        pos = self._applied[:3] + alpha * (target_pos - self._applied[:3])
-        quat = _slerp(self._applied[3:], target_quat, alpha)
-        self._applied = np.concatenate((pos, canonical_quat(quat)))
-        noisy = self._applied.copy()
+        applied = self._applied
+        applied[:3] += self._alpha * (target_pos - applied[:3])
+        applied[3:] = _positive_w(_slerp(applied[3:], target_quat, self._alpha))
+        noisy = applied.copy()
         if r.actuation_position_std > 0:
             noisy[:3] += rng.normal(0.0, r.actuation_position_std, 3)
         if r.actuation_angle_std > 0:
-            noisy[3:] = canonical_quat(quat_mul(_rotvec_to_quat(rng.normal(0.0, r.actuation_angle_std, 3)), noisy[3:]))
-        noisy[:3] = np.clip(noisy[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
+            # A rotation vector of isotropic noise (applied in the EE frame: the same law).
+            mujoco.mju_quatIntegrate(noisy[3:], rng.normal(0.0, r.actuation_angle_std, 3), 1.0)
+            noisy[3:] = _positive_w(noisy[3:])
+        np.clip(noisy[:3], WORKSPACE_LOW, WORKSPACE_HIGH, out=noisy[:3])
         dq = self.ik_step(noisy)
         q0 = self.arm_q()
         finger_now = self.data.qpos[self._finger_qpos.start]
@@ -458,15 +462,17 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         mujoco.mj_comPos(self.model, self.data)
         self._steps += 1
         self._reported = self._track(self._t_truth())
-        distance = self._distance()
-        return self._observe(), -distance, False, self._steps >= HORIZON, self._info()
+        info = self._info()
+        return self._observe(), -info["distance"], False, self._steps >= HORIZON, info
 
     # ---- sensing ---------------------------------------------------------------------------
 
     def _t_truth(self) -> np.ndarray:
         """The T's true `x, y, yaw`."""
         q = self.data.qpos[self._t_qpos]
-        return np.array([q[0], q[1], float(yaw_of_quat(canonical_quat(q[3:7])))])
+        w, z = (q[3], q[6]) if q[3] >= 0 else (-q[3], -q[6])
+        # The T stays flat on the table: its quaternion is a turn about z.
+        return np.array([q[0], q[1], 2.0 * math.atan2(z, w)])
 
     def _track(self, truth: np.ndarray) -> np.ndarray:
         """The tracker's report this step: the pose `tracker_latency` steps old, with noise, or the
@@ -476,15 +482,13 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         seen = self._reports[0]
         if self._steps > 0 and r.tracker_dropout > 0 and self.np_random.random() < r.tracker_dropout:
             return self._reported
-        noise = np.concatenate(
-            (self.np_random.normal(0.0, r.tracker_position_std, 2), [self.np_random.normal(0.0, r.tracker_yaw_std)])
-        )
-        out = seen + noise
+        out = seen + self.np_random.normal(0.0, 1.0, 3) * self._tracker_std
         out[2] = math.remainder(out[2], 2 * math.pi)
         return out
 
     def _distance(self) -> float:
-        return float(np.linalg.norm(self.data.qpos[self._t_qpos][:2] - TARGET))
+        q = self.data.qpos
+        return math.hypot(q[self._t_qpos.start] - TARGET[0], q[self._t_qpos.start + 1] - TARGET[1])
 
     def _info(self) -> dict[str, Any]:
         distance = self._distance()
