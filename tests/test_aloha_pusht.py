@@ -4,6 +4,7 @@ actions, the tracker's noise statistics, the differential-IK QP on the arm, the 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -30,6 +31,8 @@ def _hold(env) -> np.ndarray:
     return np.concatenate((env.ee_pose(), [0.0]))
 
 
+# gymnasium recommends a symmetric, normalised action space; ours is the paper's EE pose in metres.
+@pytest.mark.filterwarnings("ignore:.*recommend using a symmetric and normalized space:UserWarning")
 def test_check_env_passes():
     env = gym.make("pst/AlohaPushT-v0").unwrapped
     check_env(env, skip_render_check=True)
@@ -52,7 +55,7 @@ def test_bad_actions_raise_naming_the_problem(env, change, message):
 
 
 def test_out_of_workspace_commands_are_clamped(env):
-    env.reset(seed=0, options={"object_pose": (0.46, 0.2, 0.0), "noise_seed": 0})
+    env.reset(options={"object_pose": (0.46, 0.2, 0.0), "noise_seed": 0})
     # A command below the table and far beyond reach: the EE stays above the floor of the box.
     action = _hold(env)
     action[:3] = (0.3, -0.1, -1.0)
@@ -105,7 +108,7 @@ def test_tracker_noise_matches_its_configured_levels():
 
 
 def test_tracker_reports_one_step_late():
-    env = E.AlohaPushTEnv(realism=E.Realism.ideal().__class__(**{**E.Realism.ideal().__dict__, "tracker_latency": 1}))
+    env = E.AlohaPushTEnv(realism=dataclasses.replace(E.Realism.ideal(), tracker_latency=1))
     env.reset(options={"object_pose": (0.31, -0.05, 0.0), "noise_seed": 0})
     action = _hold(env)
     action[:3] = (0.2, -0.05, E.Z_PUSH)
