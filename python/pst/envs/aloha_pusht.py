@@ -625,7 +625,9 @@ def expert(obs) -> np.ndarray:
     along = np.einsum("ij,ij->i", rel, u)
     lateral = np.abs(rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0])
     behind = contact - APPROACH * u
-    on_line = (lateral < LINE_TOLERANCE) & (along > -APPROACH - 0.02) & (along < OVERRUN)
+    # Anywhere behind the contact on the line counts: the contact estimate jumps by centimetres
+    # when the line passes near a corner of the T and the tracked heading jitters.
+    on_line = (lateral < LINE_TOLERANCE) & (along < OVERRUN)
     pushing = on_line & (z < Z_PUSH + 0.01)
     above_start = np.linalg.norm(hand - behind, axis=1) < 0.01
     descending = above_start | (on_line & ~pushing)
