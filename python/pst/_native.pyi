@@ -1,5 +1,6 @@
 """Type stubs of the native module ``pst._native`` (built from crates/pst-py)."""
 
+from collections.abc import Sequence
 from typing import final
 
 import numpy as np
@@ -65,3 +66,31 @@ class PushTExpert:
 
 def pusht_sample_poses(split: str, n: int, seed: int) -> NDArray[np.float64]:
     """`(n, 3)` keypoint poses of split `"id"` or `"ood"`."""
+
+# ---- differential IK (crates/pst-diffik) ----
+
+@final
+class DiffIk:
+    """Differential IK as a QP (Clarabel): a commanded site pose to a joint step per control step."""
+
+    def __init__(
+        self,
+        q_min: Sequence[float],
+        q_max: Sequence[float],
+        v_max: Sequence[float],
+        dt: float,
+        task_weights: Sequence[float],
+        posture_weight: float,
+        damping: float,
+    ) -> None: ...
+    @property
+    def dof(self) -> int: ...
+    def solve(
+        self,
+        jac: NDArray[np.float64],
+        site: NDArray[np.float64],
+        target: NDArray[np.float64],
+        q: NDArray[np.float64],
+        posture: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
+        """Joint steps `(N, n)` for `jac (N, 6, n)`, site and target poses `(N, 7)`, `q (N, n)` and the posture `(n,)`."""

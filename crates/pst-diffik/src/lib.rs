@@ -132,13 +132,12 @@ impl DiffIk {
     /// Per-joint bounds `(lo, hi)` of the step from `q`: the joint range intersected with the
     /// speed limit, each clamped into `±v_max dt` so that `lo <= hi` always holds.
     pub fn step_bounds(&self, q: &[f64]) -> (Vec<f64>, Vec<f64>) {
-        let mut lo = Vec::with_capacity(q.len());
-        let mut hi = Vec::with_capacity(q.len());
-        for i in 0..q.len() {
+        let bound = |i: usize, limit: f64| {
             let s = self.v_max[i] * self.dt;
-            lo.push((self.q_min[i] - q[i]).clamp(-s, s));
-            hi.push((self.q_max[i] - q[i]).clamp(-s, s));
-        }
+            (limit - q[i]).clamp(-s, s)
+        };
+        let lo = (0..q.len()).map(|i| bound(i, self.q_min[i])).collect();
+        let hi = (0..q.len()).map(|i| bound(i, self.q_max[i])).collect();
         (lo, hi)
     }
 
