@@ -199,3 +199,25 @@ def test_train_py_runs_end_to_end(train_py):
     for e in episodes:
         assert e["distance_moved"] == pytest.approx(e["initial_distance"] - e["final_distance"])
     assert "mean dist. moved towards goal" in (out / "report.md").read_text()
+
+
+def test_real_world_table_averages_the_papers_metrics():
+    from pst.eval.report import real_world_markdown
+
+    def rec(space, split, initial, final):
+        return {"space": space, "lam": None, "split": split, "initial_distance": initial, "final_distance": final}
+
+    records = [
+        rec("P", "id", 0.2, 0.1),
+        rec("P", "ood", 0.4, 0.5),
+        rec("T2", "id", 0.3, 0.0),
+        rec("T2", "ood", 0.0, 0.1),
+    ]
+    table = real_world_markdown(records)
+    rows = {line.split(" | ")[0].strip("| "): line.split(" | ")[1:] for line in table.splitlines()[2:]}
+    assert [c.strip(" |") for c in rows["mean dist. at termination"]] == ["0.3000", "0.0500"]
+    # P: moved 0.1 and -0.1; T2: 0.3 and -0.1.
+    assert [c.strip(" |") for c in rows["mean dist. moved towards goal"]] == ["0.0000", "0.1000"]
+    # P: 50% and -25%; T2: 100% and 0 (a start at the goal counts as 0).
+    assert [c.strip(" |") for c in rows["mean rel. dist. moved towards goal"]] == ["12.50%", "50.00%"]
+    assert [c.strip(" |") for c in rows["mean dist. moved towards goal (OOD)"]] == ["-0.1000", "-0.1000"]

@@ -93,11 +93,16 @@ def _relative_moved(initial: float, final: float) -> float:
 
 
 REAL_WORLD_METRICS = (
-    ("final_distance", "mean dist. at termination"),
-    ("distance_moved", "mean dist. moved towards goal"),
-    ("relative_distance_moved", "mean rel. dist. moved towards goal"),
+    ("final_distance", "mean dist. at termination", lambda r: r["final_distance"]),
+    ("distance_moved", "mean dist. moved towards goal", lambda r: r["initial_distance"] - r["final_distance"]),
+    (
+        "relative_distance_moved",
+        "mean rel. dist. moved towards goal",
+        lambda r: _relative_moved(r["initial_distance"], r["final_distance"]),
+    ),
 )
-"""The paper's real-world table (its PushT-Real evaluation): record key and row label."""
+"""The paper's real-world table (its PushT-Real evaluation): record key, row label, and the value
+from a record's distances (so results.json files written before the keys existed render too)."""
 
 
 def real_world_markdown(records: list[dict]) -> str:
@@ -108,11 +113,11 @@ def real_world_markdown(records: list[dict]) -> str:
     header = "| metric | " + " | ".join(variant_label(s, lam, records) for s, lam in found) + " |"
     lines = [header, "|---" * (len(found) + 1) + "|"]
     for split in (None, "id", "ood"):
-        for key, label in REAL_WORLD_METRICS:
+        for key, label, of in REAL_WORLD_METRICS:
             cells = []
             for space, lam in found:
                 rows = _select(records, space, lam, split)
-                value = float(np.mean([r[key] for r in rows])) if rows else float("nan")
+                value = float(np.mean([of(r) for r in rows])) if rows else float("nan")
                 cells.append(f"{100 * value:.2f}%" if key.startswith("relative") else f"{value:.4f}")
             where = "" if split is None else f" ({split.upper()})"
             lines.append(f"| {label}{where} | " + " | ".join(cells) + " |")
