@@ -243,9 +243,9 @@ def _slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
 
 
 def check_action(action: Any) -> np.ndarray:
-    """`action` as a float64 `(8,)` array; ValueError naming the problem (shape, non-finite
-    values, a quaternion whose norm is off 1 by more than 1e-3, the gripper outside [0, 1] is
-    clamped, not refused)."""
+    """`action` as a float64 `(8,)` array, or ValueError naming the problem: the shape, a
+    non-finite value, or a quaternion whose norm is off 1 by more than 1e-3. (A position outside
+    the workspace and a gripper outside [0, 1] are clamped by `step`, not refused.)"""
     a = np.asarray(action, dtype=np.float64)
     if a.shape != (8,):
         raise ValueError(f"action: expected shape (8,) = EE position (3), quaternion (4), gripper (1), got {a.shape}")
