@@ -212,7 +212,7 @@ def _compiled() -> mujoco.MjModel:
     arm.pos = [0.0, 0.0, 0.0]
     gripper = spec.body("vx300s_left/gripper_link")
     gripper.add_site(name="pusher", pos=[PUSHER_OFFSET, 0.0, 0.0], size=[0.005] * 3)
-    # The closed fingertips touch the T through one capsule along their last 4 cm: the convex
+    # The closed fingertips touch the T through one capsule along their last 5 cm: the convex
     # hulls MuJoCo collides the finger meshes by slope towards the tips, and a T pushed by them
     # is wedged under the fingers instead of sliding. No other link collides (none reaches the T).
     for geom in spec.geoms:
