@@ -221,3 +221,45 @@ def test_real_world_table_averages_the_papers_metrics():
     # P: 50% and -25%; T2: 100% and 0 (a start at the goal counts as 0).
     assert [c.strip(" |") for c in rows["mean rel. dist. moved towards goal"]] == ["12.50%", "50.00%"]
     assert [c.strip(" |") for c in rows["mean dist. moved towards goal (OOD)"]] == ["-0.1000", "-0.1000"]
+
+
+def test_table_point_inverts_the_top_camera():
+    env = E.AlohaPushTEnv(render_mode="rgb_array")
+    m, d = env.model, env.data
+    env.reset(options={"object_pose": (0.5, 0.1, 0.0), "noise_seed": 0})
+    cam = m.camera("top").id
+    # Project a table point through the camera and read it back from its pixel fractions.
+    point = np.array([0.55, -0.12, 0.0])
+    rel = d.cam_xmat[cam].reshape(3, 3).T @ (point - d.cam_xpos[cam])
+    f = 0.5 * E.RENDER_SIZE[0] / math.tan(math.radians(E.TOP_FOVY) / 2)
+    u = (E.RENDER_SIZE[1] / 2 + f * rel[0] / -rel[2]) / E.RENDER_SIZE[1]
+    v = (E.RENDER_SIZE[0] / 2 - f * rel[1] / -rel[2]) / E.RENDER_SIZE[0]
+    np.testing.assert_allclose(E.table_point(u, v), point[:2], atol=1e-9)
+    env.close()
+
+
+def test_teleop_session_records_an_aloha_episode(tmp_path, monkeypatch):
+    import pygame
+    from pst.data.dataset import read_dataset
+    from pst.teleop import TeleopConfig, teleop
+
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+
+    def move(x, y):
+        return pygame.event.Event(pygame.MOUSEMOTION, pos=(x, y), rel=(0, 0), buttons=(0, 0, 0))
+
+    def key(k):
+        return pygame.event.Event(pygame.KEYDOWN, key=k, mod=0, unicode="", scancode=0)
+
+    frames = iter([[move(150, 250)], [], [], [key(pygame.K_SPACE)], [key(pygame.K_k)]])
+    result = teleop(
+        tmp_path / "aloha.mcap",
+        TeleopConfig(env="aloha-pusht", window=300, fps=0, seed=1),
+        events=lambda: next(frames, [pygame.event.Event(pygame.QUIT)]),
+    )
+    assert (result.kept, result.finished) == (1, 1)
+    (episode,) = read_dataset(tmp_path / "aloha.mcap").episodes
+    assert episode.actions.shape == (3, 8)
+    np.testing.assert_allclose(episode.actions[0, :3], [*E.table_point(0.5, 250 / 300, E.Z_PUSH), E.Z_PUSH])
+    np.testing.assert_allclose(episode.obs.ee[0], E.EE_HOME, atol=2e-3)

@@ -10,7 +10,8 @@ import pygame
 import pytest
 from pst.cli import main
 from pst.data.dataset import read_dataset
-from pst.teleop import TeleopConfig, teleop, window_to_world
+from pst.tasks.pusht import window_to_world
+from pst.teleop import TeleopConfig, teleop
 
 WINDOW = 300  # screen px: 5 world px per screen px
 FAST = TeleopConfig(window=WINDOW, fps=0, seed=3)
@@ -36,7 +37,7 @@ def script(*frames: list[pygame.event.Event]):
 
 
 def test_window_to_world_scales_the_whole_world():
-    np.testing.assert_array_equal(window_to_world((150, 60), 300, 1500.0), [750.0, 300.0])
+    np.testing.assert_array_equal(window_to_world((150, 60), 300), [750.0, 300.0])
 
 
 def test_scripted_session_keeps_discards_and_writes(tmp_path):

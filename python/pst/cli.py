@@ -27,7 +27,7 @@ import numpy as np
 from pst import __version__
 from pst.data.interop import add_export_command, add_import_command
 from pst.deploy import add_serve_command
-from pst.tasks import TASK_NAMES
+from pst.tasks import TASK_NAMES, TeleopEnv
 from pst.transforms.locality import AUTO_LAM
 from pst.transforms.problem_space import Kind
 
@@ -97,11 +97,12 @@ def _add_teleop(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "teleop",
         help="record human demonstrations with the mouse (pygame window)",
-        description="Open a window on the env; the mouse position is the commanded agent position. An episode "
+        description="Open a window on the env; the mouse position is the commanded agent position (aloha-pusht: "
+        "the pusher's, at the point of the table under the pointer). An episode "
         "starts at the first mouse movement and ends at success, at the horizon, or with SPACE; then K keeps "
         "it and D discards it. Q or closing the window writes the kept episodes and exits.",
     )
-    p.add_argument("--env", default="rust-pusht", choices=("rust-pusht",), help="the task (default: rust-pusht)")
+    p.add_argument("--env", default="rust-pusht", choices=get_args(TeleopEnv), help="the task (default: %(default)s)")
     p.add_argument(
         "--out",
         type=Path,

@@ -1,7 +1,9 @@
-"""Human teleoperation of rust-pusht with the mouse, as the paper and Chi et al. collected PushT.
+"""Human teleoperation with the mouse, as the paper and Chi et al. collected PushT.
 
-A pygame window shows the env's rendering; the mouse position, mapped to world px, is the
-commanded agent position (the `absolute` action). An episode starts at the first mouse
+A pygame window shows the env's rendering; the mouse position becomes the action through the
+task's `TeleopBinding` (pst.tasks): on rust-pusht, mapped to world px, the commanded agent
+position; on aloha-pusht, the point of the table under the pointer, the commanded pusher
+position (pushing height, the expert's orientation, gripper closed). An episode starts at the first mouse
 movement after its reset (so no idle steps are recorded while the user finds the agent) and
 ends at success, at the horizon, or with SPACE; the window then asks to keep it (K) or discard
 it (D). Q or closing the window ends the session: an episode that is running or awaiting its
@@ -24,7 +26,7 @@ import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -33,6 +35,7 @@ import pygame  # noqa: E402
 
 from pst.data.dataset import write_dataset  # noqa: E402
 from pst.data.episode import Episode  # noqa: E402
+from pst.tasks import TeleopEnv  # noqa: E402
 from pst.transforms.observation import Observation  # noqa: E402
 
 EventSource = Callable[[], Iterable[pygame.event.Event]]
@@ -44,21 +47,21 @@ class TeleopConfig:
     """A teleoperation session.
 
     Attributes:
-        env: the task; only the point-mass PushT is driven by a mouse.
+        env: the task (`TeleopEnv`): one whose pusher the mouse can drive in a plane.
         seed: seed of the in-distribution initial states, one drawn per episode.
         window: side of the square window, in screen pixels (the world is scaled to fit).
         fps: control steps per second of wall time; the env runs at 10 Hz, so 10 feels
             like the real system; 0 runs as fast as events arrive (tests).
     """
 
-    env: Literal["rust-pusht"] = "rust-pusht"
+    env: TeleopEnv = "rust-pusht"
     seed: int = 0
     window: int = 750
     fps: float = 10.0
 
     def __post_init__(self) -> None:
-        if self.env != "rust-pusht":
-            raise ValueError(f"env: teleoperation supports 'rust-pusht' only, got {self.env!r}")
+        if self.env not in get_args(TeleopEnv):
+            raise ValueError(f"env: teleoperation supports {', '.join(get_args(TeleopEnv))}, got {self.env!r}")
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 100:
             raise ValueError(f"window: expected an int of at least 100 screen pixels, got {self.window!r}")
         if not (np.isfinite(self.fps) and self.fps >= 0):
@@ -105,11 +108,6 @@ class _Recorder:
         )
 
 
-def window_to_world(pos: tuple[float, float], window: int, world_size: float) -> np.ndarray:
-    """`(2,)` world px of a window pixel `pos`; the window shows the whole square world, y down as in the env."""
-    return np.asarray(pos, dtype=np.float64) * (world_size / window)
-
-
 def teleop(
     out: str | os.PathLike[str],
     config: TeleopConfig | None = None,
@@ -127,9 +125,6 @@ def teleop(
         FileExistsError: `out` exists and `force` is False (checked before anything opens).
         NoDisplayError: a live session without a usable display.
     """
-    import gymnasium
-
-    from pst.envs.pusht import WORLD_SIZE
     from pst.tasks import get_task
 
     config = config or TeleopConfig()
@@ -137,9 +132,10 @@ def teleop(
     if out.exists() and not force:
         raise FileExistsError(errno.EEXIST, "already exists; pass --force (force=True) to replace it", str(out))
     task = get_task(config.env)
+    binding = task.teleop_binding()
     source = pygame.event.get if events is None else events
     _open_display(live=events is None)
-    env = gymnasium.make("pst/RustPushT-v0", render_mode="rgb_array", horizon=task.spec.horizon)
+    env = binding.make_env()
     pygame.font.init()
     try:
         screen = pygame.display.set_mode((config.window, config.window))
@@ -153,7 +149,7 @@ def teleop(
         def start() -> tuple[_Recorder, int, np.ndarray]:
             episode_seed = int(seeds.spawn(1)[0].generate_state(1)[0])
             init = task.sample_initial_states("id", 1, episode_seed)[0]
-            obs, _ = env.reset(options={"block_pose": tuple(init)})
+            obs, _ = env.reset(options=binding.reset_options(init))
             return _Recorder(init, obs), episode_seed, env.render()
 
         # Frames are rendered only when the world changed: drawing one costs tens of ms.
@@ -180,8 +176,8 @@ def teleop(
             if phase == "waiting" and mouse is not None:
                 phase = "running"
             if phase == "running":
-                action = window_to_world(mouse, config.window, WORLD_SIZE)
-                recorder.observations.append(task.observation(recorder.obs))
+                action = binding.action(mouse, config.window)
+                recorder.observations.append(binding.observation(recorder.obs))
                 recorder.obs, reward, terminated, truncated, info = env.step(action)
                 recorder.actions.append(action)
                 recorder.rewards.append(float(reward))

@@ -109,6 +109,14 @@ TIP_RADIUS = 0.009
 """Radius in metres of the capsule the closed fingertips collide as (the meshes' last 4 cm are
 about 2 cm across); its end lies at the meshes' tip, 4 mm beyond the pusher site."""
 
+TOP_CAMERA = (0.45, 0.0, 1.2)
+"""Position of the `top` camera, metres: above the middle of the OOD rectangle, looking straight
+down with world x up the image and world y to its left."""
+TOP_FOVY = 45.0
+"""The top camera's vertical field of view, degrees."""
+RENDER_SIZE = (480, 640)
+"""Height and width in pixels of `render`'s frames."""
+
 _QUAT_TOL = 1e-3
 """Largest accepted deviation of an action quaternion's norm from 1 (pst.transforms')."""
 
@@ -178,7 +186,7 @@ def _scene_xml(assets: Path) -> str:
   <worldbody>
     <light directional="true" pos="0 0 2" dir="0 0 -1"/>
     <geom name="table" type="plane" size="1 1 0.01" rgba="0.35 0.35 0.35 1" friction="{T_FRICTION} 0.005 0.0001"/>
-    <camera name="top" pos="0.45 0 1.2" xyaxes="0 -1 0 1 0 0"/>
+    <camera name="top" pos="{TOP_CAMERA[0]} {TOP_CAMERA[1]} {TOP_CAMERA[2]}" xyaxes="0 -1 0 1 0 0" fovy="{TOP_FOVY}"/>
     <include file="{assets / "vx300s_left.xml"}"/>
     <body name="target" pos="{TARGET[0]} {TARGET[1]} 0" euler="0 0 {TARGET_YAW}">{target}</body>
     <body name="t_block" pos="{TARGET[0]} {TARGET[1]} {T_HEIGHT / 2}">
@@ -291,6 +299,14 @@ def observation_space() -> spaces.Dict:
     )
 
 
+def table_point(u: float, v: float, height: float = 0.0) -> np.ndarray:
+    """`(2,)` the world `x, y` (metres) seen at the fractions `u` (rightwards) and `v`
+    (downwards) of a `render` frame, on the horizontal plane `height` metres above the table."""
+    half_height = (TOP_CAMERA[2] - height) * math.tan(math.radians(TOP_FOVY) / 2)
+    half_width = half_height * RENDER_SIZE[1] / RENDER_SIZE[0]
+    return np.array([TOP_CAMERA[0] + (1.0 - 2.0 * v) * half_height, TOP_CAMERA[1] - (2.0 * u - 1.0) * half_width])
+
+
 def t_pose(x: float, y: float, yaw: float) -> np.ndarray:
     """The T's free-joint pose `(7,)` lying on the table with its keypoint at `x, y`."""
     half = 0.5 * math.remainder(yaw, 2 * math.pi)
@@ -353,7 +369,7 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         self.q_home = _home_configuration(self)
         self.action_space = action_space()
         self.observation_space = observation_space()
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer = None
         self._steps = 0
 
     # ---- kinematics ------------------------------------------------------------------------
@@ -510,13 +526,17 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         }
 
     def render(self):
-        """An RGB frame `(480, 640, 3)` uint8 from the top camera (render_mode `rgb_array`)."""
+        """An RGB frame `(*RENDER_SIZE, 3)` uint8 from the top camera (render_mode `rgb_array`)."""
         if self.render_mode is None:
             raise ValueError("render_mode: the env was made without one; pass render_mode='rgb_array'")
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, 480, 640)
-        self._renderer.update_scene(self.data, camera="top")
-        return self._renderer.render()
+            # gymnasium's renderer picks its GL backend (MUJOCO_GL) when it is made, not when
+            # MuJoCo is imported, as the Meta-World envs' does.
+            from gymnasium.envs.mujoco.mujoco_rendering import MujocoRenderer
+
+            height, width = RENDER_SIZE
+            self._renderer = MujocoRenderer(self.model, self.data, width=width, height=height, camera_name="top")
+        return self._renderer.render("rgb_array")
 
     def close(self) -> None:
         if self._renderer is not None:

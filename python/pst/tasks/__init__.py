@@ -5,8 +5,9 @@ and one entry in `_TASKS`."""
 from __future__ import annotations
 
 import importlib
+from typing import Literal
 
-from pst.tasks.base import BatchEnv, Task
+from pst.tasks.base import BatchEnv, Task, TeleopBinding
 from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 
 _TASKS = {
@@ -17,6 +18,9 @@ _TASKS = {
 }
 
 TASK_NAMES = tuple(_TASKS)
+
+TeleopEnv = Literal["rust-pusht", "aloha-pusht"]
+"""The tasks `pst teleop` drives with the mouse: those with a `Task.teleop_binding`."""
 
 
 def get_task(name: str) -> Task:
@@ -34,6 +38,8 @@ __all__ = [
     "SpaceTemplate",
     "Task",
     "TaskSpec",
+    "TeleopBinding",
+    "TeleopEnv",
     "TASK_NAMES",
     "get_task",
 ]

@@ -25,6 +25,7 @@ from pst.envs import aloha_pusht as env_mod
 from pst.envs.splits import Split, check_split
 from pst.tasks.base import BatchEnv, Task
 from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
+from pst.transforms.observation import Observation
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -137,6 +138,11 @@ class AlohaPushTTask(Task):
         w, h = env_mod.ID_HIGH - env_mod.ID_LOW
         ax.add_patch(Rectangle(tuple(env_mod.ID_LOW), w, h, fill=False, edgecolor="red", linewidth=1.5))
 
+    def teleop_binding(self) -> _AlohaTeleop:
+        """The mouse moves the pusher in the table plane: the pointer's point of the table (on
+        the top camera's view) at pushing height, with the expert's orientation, gripper closed."""
+        return _AlohaTeleop()
+
     def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
         """One env per row of `inits` in worker processes (pst.envs.process_pool), reset to it,
         its noise seeded by the start (`noise_seed`): a start sees the same noise in every run."""
@@ -156,8 +162,6 @@ class AlohaPushTTask(Task):
         with `success` recorded. The expert is deterministic and each start's noise is seeded by
         the start (`make_batch_env`); `seed` is recorded."""
         from tqdm import tqdm
-
-        from pst.transforms.observation import Observation
 
         inits = self._check_inits(inits)
         n = len(inits)
@@ -197,6 +201,26 @@ class AlohaPushTTask(Task):
             )
             for i in range(n)
         ]
+
+
+class _AlohaTeleop:
+    """`pst teleop` on aloha-pusht (pst.tasks.base.TeleopBinding)."""
+
+    def make_env(self):
+        import gymnasium
+
+        return gymnasium.make("pst/AlohaPushT-v0", render_mode="rgb_array")
+
+    def reset_options(self, init: np.ndarray) -> dict:
+        return {"object_pose": tuple(map(float, init)), "noise_seed": noise_seed(init)}
+
+    def action(self, pos: tuple[float, float], window: int) -> np.ndarray:
+        xy = env_mod.table_point(pos[0] / window, pos[1] / window, env_mod.Z_PUSH)
+        quat = env_mod.expert_orientation(xy[None])[0]
+        return np.concatenate((xy, [env_mod.Z_PUSH], quat, [0.0]))
+
+    def observation(self, obs: dict) -> Observation:
+        return Observation(**{k: np.asarray(v) for k, v in obs.items()})
 
 
 def noise_seed(init: np.ndarray) -> int:

@@ -39,6 +39,24 @@ class BatchEnv(Protocol):
     def close(self) -> None: ...
 
 
+class TeleopBinding(Protocol):
+    """How `pst teleop` drives a task's env with the mouse: the window shows the env's rendering
+    scaled to a square, and the pointer's window position becomes the action."""
+
+    def make_env(self):
+        """The gymnasium env, made with `render_mode="rgb_array"` (episodes at the task's horizon)."""
+
+    def reset_options(self, init: np.ndarray) -> dict:
+        """The env's reset options that start an episode at the initial state `init (D_init,)`."""
+
+    def action(self, pos: tuple[float, float], window: int) -> np.ndarray:
+        """The action `(D_a,)` for the pointer at window pixel `pos` of a `window`-pixel square
+        window (x right, y down)."""
+
+    def observation(self, obs) -> Observation:
+        """The structured observation of an env observation."""
+
+
 class Task(abc.ABC):
     """Everything the pipeline needs to know about one `--env`: what it declares (`name`,
     `layout`, `spec`) and what it does (the abstract methods). Adding a task is one subclass in
@@ -141,6 +159,11 @@ class Task(abc.ABC):
     @abc.abstractmethod
     def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
         """An env that runs one episode per row of `inits`."""
+
+    def teleop_binding(self) -> TeleopBinding:
+        """How `pst teleop` drives this task with the mouse; a task without one raises
+        NotImplementedError."""
+        raise NotImplementedError(f"{self.name}: no teleoperation binding")
 
     def expert_episodes(self, inits: np.ndarray, seed: int) -> list[Episode]:
         """The scripted expert's episodes from the starts `inits (n, D_init)`, one per row (what

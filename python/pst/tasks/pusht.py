@@ -201,6 +201,11 @@ class RustPushTTask(Task):
             for i in range(n)
         ]
 
+    def teleop_binding(self) -> _PushTTeleop:
+        """The mouse is the agent: the window shows the whole world, the pointer's position is
+        the absolute command."""
+        return _PushTTeleop(self)
+
     def make_batch_env(self, inits: np.ndarray) -> BatchEnv:
         """`RustPushTVec` behind the `BatchEnv` protocol: structured observations, env i reset to
         `inits[i]`, no truncation or auto-reset (the rollout decides the episode's length)."""
@@ -232,3 +237,29 @@ class _PushTBatchEnv:
 
     def close(self) -> None:
         self._env.close()
+
+
+def window_to_world(pos: tuple[float, float], window: int) -> np.ndarray:
+    """`(2,)` world px of a window pixel `pos`; the window shows the whole square world, y down as in the env."""
+    return np.asarray(pos, dtype=np.float64) * (_pusht.WORLD_SIZE / window)
+
+
+class _PushTTeleop:
+    """`pst teleop` on rust-pusht (pst.tasks.base.TeleopBinding)."""
+
+    def __init__(self, task: RustPushTTask) -> None:
+        self.task = task
+
+    def make_env(self):
+        import gymnasium
+
+        return gymnasium.make("pst/RustPushT-v0", render_mode="rgb_array", horizon=self.task.spec.horizon)
+
+    def reset_options(self, init: np.ndarray) -> dict:
+        return {"block_pose": tuple(init)}
+
+    def action(self, pos: tuple[float, float], window: int) -> np.ndarray:
+        return window_to_world(pos, window)
+
+    def observation(self, obs: np.ndarray) -> Observation:
+        return observation(obs)
