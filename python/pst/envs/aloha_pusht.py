@@ -351,7 +351,6 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         self._finger_qpos, self._finger_dof = slice(qadr[6], qadr[6] + 2), slice(dadr[6], dadr[6] + 2)
         t_joint = m.joint("t_joint")
         self._t_qpos = slice(t_joint.qposadr[0], t_joint.qposadr[0] + 7)
-        self._t_qvel = slice(t_joint.dofadr[0], t_joint.dofadr[0] + 6)
         self._site = m.site("pusher").id
         ranges = m.jnt_range[[m.joint(f"vx300s_left/{j}").id for j in ARM_JOINTS]]
         self.ik = DiffIk(
@@ -404,7 +403,8 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode; `options={"object_pose": (x, y, yaw)}` places the T exactly, and
         `options={"noise_seed": s}` seeds `np_random` like `seed` (for callers that pass only
-        options, such as pst.envs.process_pool). Returns the observation and an info dict with `distance`, `initial_distance`, `is_success`."""
+        options, such as pst.envs.process_pool). Returns the observation and an info dict with
+        `distance`, `initial_distance` and `is_success`."""
         options = options or {}
         unknown = set(options) - {"object_pose", "noise_seed"}
         if unknown:
@@ -549,7 +549,7 @@ _HOME: dict[str, np.ndarray] = {}
 
 def _home_configuration(env: AlohaPushTEnv) -> np.ndarray:
     """The joint positions `(6,)` that put the EE at `EE_HOME`: solved once per process by
-    iterating the QP from gym-aloha's rest posture, posture-free."""
+    iterating the QP from gym-aloha's rest posture (also the posture term's target meanwhile)."""
     if "q" not in _HOME:
         rest = np.array([0.0, -0.96, 1.16, 0.0, -0.3, 0.0])
         env.q_home = rest
