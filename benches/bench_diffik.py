@@ -1,8 +1,9 @@
 """Solve time of the differential-IK QP (`pst._native.DiffIk`, Clarabel in Rust) against a
 damped-least-squares step in numpy, in one process and run, on the ALOHA arm's Jacobians.
 
-The problems are those `pst/AlohaPushT-v0` solves: the vx300s's 6 arm joints at configurations
-reached by the scripted expert, a target 1 cm and 0.05 rad away. DLS, `dq = Jᵀ(JJᵀ + λ²I)⁻¹ We`,
+The problems are of the kind `pst/AlohaPushT-v0` solves: the vx300s's 6 arm joints at
+configurations around its home posture (Gaussian, 0.2 rad per joint), a target 1 cm and
+0.05 rad away. DLS, `dq = Jᵀ(JJᵀ + λ²I)⁻¹ We`,
 has no joint limits (the QP enforces the joint range and speed); it is the cheapest usual step.
 Timed: one problem per call (as the env calls it), and a batch of N per call (rayon).
 
