@@ -11,9 +11,9 @@ import time
 
 import numpy as np
 from pst.envs import aloha_pusht as E
+from pst.eval.report import episode_records, real_world_markdown
 from pst.eval.rollout import rollout
 from pst.eval.sets import make_eval_sets
-from pst.eval.report import episode_records, real_world_markdown
 from pst.tasks import get_task
 
 
