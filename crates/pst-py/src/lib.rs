@@ -2,6 +2,7 @@
 //! binding file; every call passes `gate::gate`, which releases the GIL, catches
 //! panics and maps errors to Python exceptions.
 
+mod dataset;
 mod diffik;
 mod gate;
 mod pusht;
@@ -13,6 +14,7 @@ use pyo3::prelude::*;
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     transforms::register(m)?;
+    dataset::register(m)?;
     pusht::register(m)?;
     diffik::register(m)?;
     Ok(())
