@@ -3,6 +3,7 @@
 //! panics and maps errors to Python exceptions.
 
 mod dataset;
+mod diffik;
 mod gate;
 mod pusht;
 mod transforms;
@@ -15,5 +16,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     transforms::register(m)?;
     dataset::register(m)?;
     pusht::register(m)?;
+    diffik::register(m)?;
     Ok(())
 }
