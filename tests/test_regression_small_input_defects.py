@@ -121,3 +121,16 @@ def test_a_checkpoint_dict_with_missing_keys_is_a_checkpoint_error(tmp_path, sta
     with pytest.raises(CheckpointError, match=f"{path}.*missing") as err:
         load_checkpoint(path)
     assert not isinstance(err.value, KeyError)
+
+
+def test_pusht_bindings_refuse_a_fortran_ordered_array_instead_of_reading_it_transposed():
+    # `as_slice` accepted a Fortran-ordered (2, 3) array and read its buffer as rows:
+    # poses [[700, 760, 0.5], [800, 700, 0.1]] loaded as [700, 800, 760], ...
+    from pst import _native
+
+    batch = _native.PushTBatch(2, "absolute", 1)
+    poses = np.asfortranarray([[700.0, 760.0, 0.5], [800.0, 700.0, 0.1]])
+    with pytest.raises(ValueError, match="poses: expected a C-contiguous float64 array"):
+        batch.reset(np.array([0, 1]), poses)
+    with pytest.raises(ValueError, match="obs: expected a C-contiguous"):
+        _native.PushTExpert(2, 0).act(np.asfortranarray(np.zeros((2, 5))))

@@ -42,10 +42,14 @@ fn rows_mut<'a, const D: usize>(
     Ok(data.as_chunks_mut::<D>().0)
 }
 
-fn contiguous<T>(name: &str, slice: Result<T, numpy::AsSliceError>) -> PyResult<T> {
-    slice.map_err(|_| {
-        PyValueError::new_err(format!("{name}: expected a C-contiguous float64 array"))
-    })
+/// `slice` of an array whose C-contiguity is `c_order`: `as_slice` also accepts Fortran-ordered
+/// arrays, whose buffer would be read transposed.
+fn contiguous<T>(name: &str, c_order: bool, slice: Result<T, numpy::AsSliceError>) -> PyResult<T> {
+    let refuse = || PyValueError::new_err(format!("{name}: expected a C-contiguous float64 array"));
+    if !c_order {
+        return Err(refuse());
+    }
+    slice.map_err(|_| refuse())
 }
 
 /// N PushT envs stepped together in Rust (rayon over envs, GIL released).
@@ -91,7 +95,7 @@ impl PyPushTBatch {
         indices: PyReadonlyArray1<'_, i64>,
         poses: PyReadonlyArray2<'_, f64>,
     ) -> PyResult<()> {
-        let idx: Vec<usize> = contiguous("indices", indices.as_slice())?
+        let idx: Vec<usize> = contiguous("indices", indices.is_c_contiguous(), indices.as_slice())?
             .iter()
             .map(|&i| {
                 usize::try_from(i)
@@ -99,7 +103,11 @@ impl PyPushTBatch {
             })
             .collect::<PyResult<_>>()?;
         let shape = poses.shape().to_vec();
-        let poses = rows::<3>("poses", contiguous("poses", poses.as_slice())?, &shape)?;
+        let poses = rows::<3>(
+            "poses",
+            contiguous("poses", poses.is_c_contiguous(), poses.as_slice())?,
+            &shape,
+        )?;
         let inner = &mut self.inner;
         gate(py, || inner.reset(&idx, poses))
     }
@@ -115,16 +123,20 @@ impl PyPushTBatch {
         let a_shape = actions.shape().to_vec();
         let actions = rows::<2>(
             "actions",
-            contiguous("actions", actions.as_slice())?,
+            contiguous("actions", actions.is_c_contiguous(), actions.as_slice())?,
             &a_shape,
         )?;
         let o_shape = obs_out.shape().to_vec();
         let obs = rows_mut::<OBS_DIM>(
             "obs_out",
-            contiguous("obs_out", obs_out.as_slice_mut())?,
+            contiguous("obs_out", obs_out.is_c_contiguous(), obs_out.as_slice_mut())?,
             &o_shape,
         )?;
-        let reward = contiguous("reward_out", reward_out.as_slice_mut())?;
+        let reward = contiguous(
+            "reward_out",
+            reward_out.is_c_contiguous(),
+            reward_out.as_slice_mut(),
+        )?;
         let inner = &mut self.inner;
         gate(py, || inner.step(actions, obs, reward))
     }
@@ -134,7 +146,7 @@ impl PyPushTBatch {
         let o_shape = obs_out.shape().to_vec();
         let obs = rows_mut::<OBS_DIM>(
             "obs_out",
-            contiguous("obs_out", obs_out.as_slice_mut())?,
+            contiguous("obs_out", obs_out.is_c_contiguous(), obs_out.as_slice_mut())?,
             &o_shape,
         )?;
         let inner = &self.inner;
@@ -176,11 +188,15 @@ impl PyPushTExpert {
         obs: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
         let shape = obs.shape().to_vec();
-        let obs = rows::<OBS_DIM>("obs", contiguous("obs", obs.as_slice())?, &shape)?;
+        let obs = rows::<OBS_DIM>(
+            "obs",
+            contiguous("obs", obs.is_c_contiguous(), obs.as_slice())?,
+            &shape,
+        )?;
         // SAFETY: `act` writes every row (or fails, and the array is dropped unread).
         let actions = unsafe { empty_array::<f64>(py, &[obs.len(), 2], "obs", "the actions")? };
         let mut out = actions.readwrite();
-        let out = contiguous("actions", out.as_slice_mut())?
+        let out = contiguous("actions", out.is_c_contiguous(), out.as_slice_mut())?
             .as_chunks_mut::<2>()
             .0;
         let inner = &self.inner;
@@ -209,7 +225,7 @@ fn pusht_sample_poses<'py>(
     // SAFETY: `fill_poses` writes every row.
     let poses = unsafe { empty_array::<f64>(py, &[n, 3], "n", "the poses")? };
     let mut out = poses.readwrite();
-    let out = contiguous("poses", out.as_slice_mut())?
+    let out = contiguous("poses", out.is_c_contiguous(), out.as_slice_mut())?
         .as_chunks_mut::<3>()
         .0;
     gate(py, || {
