@@ -60,7 +60,7 @@ def _resolved(env: str, field: Callable[[RunConfig], object]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The options of `make_run_config`, their defaults and choices taken from it, its Literals
     and, for the sizes, what they resolve to on the default task."""
-    from pst.cli import lam_values, space_names
+    from pst.cli import lam_values, seed_value, space_names
     from pst.pipeline import DEVICES, POLICIES, PROFILES, make_run_config
     from pst.tasks import TASK_NAMES, get_task
 
@@ -147,6 +147,20 @@ def build_parser() -> argparse.ArgumentParser:
     small.add_argument(
         "--data-dir", default=default["data_dir"], help="cache of demonstration datasets (default: %(default)s)"
     )
+    seeds = p.add_argument_group("data and starts (other demonstrations or evaluation starts than the defaults)")
+    seeds.add_argument(
+        "--demo-seed",
+        type=seed_value,
+        default=default["demo_seed"],
+        help="seed of the collected demonstrations (cached as <data-dir>/<env>-<demos>-<seed>.mcap; "
+        "default: %(default)s)",
+    )
+    seeds.add_argument(
+        "--eval-seed",
+        type=seed_value,
+        default=default["eval_seed"],
+        help="seed of the fixed ID and OOD evaluation starts (default: %(default)s)",
+    )
     p.add_argument(
         "--workers",
         type=int,
@@ -182,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
             demos=args.demos,
             eval_id=args.eval_id,
             eval_ood=args.eval_ood,
+            demo_seed=args.demo_seed,
+            eval_seed=args.eval_seed,
             device=args.device,
             data_dir=args.data_dir,
             workers=args.workers,

@@ -374,3 +374,23 @@ def test_parallel_trainings_equal_sequential_ones(tmp_path):
     assert len(losses[2]) == 4 and losses[1] == losses[2]
     # The comparison can fail: the seeds do give different trainings.
     assert losses[2]["Pseed0"] != losses[2]["Pseed1"]
+
+
+def test_demo_and_eval_seeds_choose_the_data_and_the_starts(tmp_path):
+    base = tiny_config(tmp_path, spaces=("T1",), seeds=(0,), epochs=1)
+    other = tiny_config(tmp_path, spaces=("T1",), seeds=(0,), epochs=1, demo_seed=3, eval_seed=7)
+    assert (other.demo_seed, other.eval_seed) == (3, 7)
+    first = run(base, tmp_path / "a", task=ReachTask(), log=lambda *_: None)
+    second = run(other, tmp_path / "b", task=ReachTask(), log=lambda *_: None)
+    # Each demonstration seed has its own cached dataset, with other episodes in it.
+    a, b = (ReachTask().load_demos(base.demos, c.demo_seed, pipeline.dataset_path(c)) for c in (base, other))
+    assert pipeline.dataset_path(other).name == f"toy-reach-{other.demos}-3.mcap"
+    assert not np.array_equal(a[0].init, b[0].init)
+    # The evaluation starts come from the eval seed.
+    assert (first["eval_sets"]["seed"], second["eval_sets"]["seed"]) == (1000, 7)
+    assert first["episodes"][0]["init"] != second["episodes"][0]["init"]
+    # A run directory made with one eval seed refuses another.
+    with pytest.raises(ValueError, match="eval_seed"):
+        run(dataclasses.replace(base, eval_seed=7), tmp_path / "a", task=ReachTask(), log=lambda *_: None)
+    with pytest.raises(ValueError, match="demo_seed"):
+        make_run_config("rust-pusht", "mlp", "default", demo_seed=-1)

@@ -73,3 +73,11 @@ def test_train_py_defaults_and_help_are_the_configs():
         assert f"{profile}: mlp {mlp.train.epochs}, diffusion {dp.train.epochs}" in text
         assert f"{profile}: mlp {mlp.workers}, diffusion {dp.workers}" in text
     assert f"({a.env}: {make_run_config().eval_ood})" in text
+
+
+def test_train_py_demo_and_eval_seed_flags():
+    parser = _train_module().build_parser()
+    a = parser.parse_args(["--demo-seed", "3", "--eval-seed", "7"])
+    assert (a.demo_seed, a.eval_seed) == (3, 7)
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--eval-seed", "-1"])

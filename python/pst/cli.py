@@ -35,8 +35,8 @@ DEBUG_ENV = "PST_DEBUG"
 """Set to 1 to see the traceback of an error (as `--debug` does)."""
 
 
-def _seed(text: str) -> int:
-    """A seed argument: an integer in [0, 2**64), as the Rust side takes it."""
+def seed_value(text: str) -> int:
+    """A seed argument (here and in train.py): an integer in [0, 2**64), as the Rust side takes it."""
     try:
         value = int(text)
     except ValueError:
@@ -68,7 +68,9 @@ def _add_collect(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--env", required=True, choices=TASK_NAMES, help="the task to collect demonstrations for")
     p.add_argument("--demos", type=int, default=None, help="number of episodes (default: the task's paper count)")
     p.add_argument("--out", type=Path, required=True, help="the dataset file to write (.mcap); replaced atomically")
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the initial states and of the expert (default: 0)")
+    p.add_argument(
+        "--seed", type=seed_value, default=0, help="seed of the initial states and of the expert (default: 0)"
+    )
     p.set_defaults(run=_run_collect)
 
 
@@ -113,7 +115,7 @@ def _add_teleop(subparsers: argparse._SubParsersAction) -> None:
         action="store_true",
         help="replace an existing --out (a session that keeps no episode never replaces it)",
     )
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the in-distribution initial states (default: 0)")
+    p.add_argument("--seed", type=seed_value, default=0, help="seed of the in-distribution initial states (default: 0)")
     p.add_argument("--window", type=int, default=750, help="window side in screen pixels (default: 750)")
     p.add_argument(
         "--fps", type=float, default=10.0, help="control steps per second of wall time (default: 10, the env's rate)"
@@ -395,7 +397,10 @@ def _add_coverage(subparsers: argparse._SubParsersAction) -> None:
         "sets sampled from --eval-seed, as train.py samples them",
     )
     p.add_argument(
-        "--eval-seed", type=_seed, default=1000, help="seed of the sampled evaluation starts (default: %(default)s)"
+        "--eval-seed",
+        type=seed_value,
+        default=1000,
+        help="seed of the sampled evaluation starts (default: %(default)s)",
     )
     p.add_argument("--bins", type=int, default=5, help="equal-width OOD bins, as in binned.png (default: %(default)s)")
     p.add_argument(

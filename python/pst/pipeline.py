@@ -159,6 +159,8 @@ def make_run_config(
     demos: int | None = None,
     eval_id: int | None = None,
     eval_ood: int | None = None,
+    demo_seed: int = 0,
+    eval_seed: int = 1000,
     device: Device = "auto",
     data_dir: str = "data",
     workers: int | None = None,
@@ -172,6 +174,8 @@ def make_run_config(
     `policy` on the task (`pst.train.paper_config`); `task` defaults to `pst.tasks.get_task(env)`.
     The `paper` profile takes the seeds and sizes of the task's paper recipe and spec; `default`
     the task's own quick profile of `policy` (`TaskSpec.quick`), else the policy's (`QUICK`).
+    `demo_seed` seeds the collected demonstrations, `eval_seed` the fixed evaluation starts
+    (and, plus the training seed, the policy's sampling noise at evaluation).
 
     `data` trains on that dataset: its task (`pst.tasks.recorded.dataset_task`) replaces `env`
     and `task`, and every episode of it is a demonstration. A dataset of a task pst does not
@@ -244,6 +248,11 @@ def make_run_config(
     seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(n_seeds))
     if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
         raise ValueError(f"seeds: expected distinct non-negative seeds, got {seeds}")
+    for name, value in (("demo_seed", demo_seed), ("eval_seed", eval_seed)):
+        if value < 0:
+            raise ValueError(f"{name}: expected a non-negative integer, got {value}")
+    if data is not None and demo_seed != 0:
+        raise ValueError("demo_seed: a --data run trains on its dataset; no demonstrations are collected")
     cfg = RunConfig(
         env=env,
         policy=policy,
@@ -255,6 +264,8 @@ def make_run_config(
         demos=n_data if n_data is not None else demos if demos is not None else n_demos,
         eval_id=eval_id if eval_id is not None else n_eval_id,
         eval_ood=eval_ood if eval_ood is not None else n_eval_ood,
+        demo_seed=demo_seed,
+        eval_seed=eval_seed,
         device=device,
         data_dir=data_dir,
         workers=workers if workers is not None else n_workers,
