@@ -278,10 +278,31 @@ def make_run_config(
 
 
 def versions() -> dict[str, str]:
-    """Versions of pst, torch, numpy and Python, as recorded in results.json."""
+    """Versions of pst, torch, numpy and Python, the platform and pst's git commit, as recorded
+    in results.json."""
     from pst.train.checkpoint import versions as train_versions
 
-    return {**train_versions(), "platform": platform.platform()}
+    return {**train_versions(), "platform": platform.platform(), "git": git_commit()}
+
+
+def git_commit() -> str:
+    """The commit of the git checkout pst runs from, `+dirty` when its tracked files have
+    uncommitted changes; `unknown` outside a checkout (an installed wheel)."""
+    import subprocess
+
+    here = Path(__file__).parent
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(here), *args], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+
+    try:
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return commit + ("+dirty" if dirty else "")
 
 
 def dataset_path(cfg: RunConfig) -> Path:
@@ -339,14 +360,14 @@ def resolve_lam(cfg: RunConfig, episodes: list, task: Task) -> tuple[RunConfig, 
     return dataclasses.replace(cfg, lams=lams, auto_lam=choice.lam), record
 
 
-def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
-    """Store run_config.json in a new run directory; refuse to resume one made with another
-    configuration. Where it runs (device, dataset cache folder) is not part of a run's identity."""
+def check_resumable(run_dir: Path, cfg: RunConfig) -> None:
+    """Refuse a run directory that holds a run made with another configuration than `cfg`
+    (its λ resolved: `resolve_lam`). Where it runs (device, dataset cache folder, workers) is not
+    part of a run's identity. A directory without run_config.json is a new run."""
     path = run_dir / "run_config.json"
-    mine = json.loads(json.dumps(cfg.to_dict()))  # tuples as lists, as read back
     if not path.exists():
-        write_json_atomic(path, mine)
         return
+    mine = json.loads(json.dumps(cfg.to_dict()))  # tuples as lists, as read back
     stored = read_json(path, "run configuration", expect=dict, hint=f"delete it, or use another --out than {run_dir}")
     where = ("device", "data_dir", "workers")
     diff = sorted(k for k in set(stored) | set(mine) if k not in where and stored.get(k) != mine.get(k))
@@ -356,7 +377,14 @@ def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
         )
 
 
-def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int):
+def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
+    """`check_resumable`, then store run_config.json in a new run directory."""
+    check_resumable(run_dir, cfg)
+    if not (run_dir / "run_config.json").exists():
+        write_json_atomic(run_dir / "run_config.json", json.loads(json.dumps(cfg.to_dict())))
+
+
+def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int, progress: bool = True):
     """Roll out the agent of `checkpoint` on the whole evaluation set at once; `seed` drives
     any sampling noise of the policy. Returns a `RolloutResult`."""
     from pst.train import Agent
@@ -364,7 +392,7 @@ def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: st
     agent = Agent.from_checkpoint(checkpoint, device=device, seed=seed)
     env = task.make_batch_env(sets.inits)
     try:
-        return rollout(agent, env, task.spec.horizon, progress=True)
+        return rollout(agent, env, task.spec.horizon, progress=progress)
     finally:
         env.close()
 
@@ -411,13 +439,28 @@ def _finished(out_dir: Path) -> bool:
         return False
 
 
+def worker_threads(workers: int) -> int:
+    """Torch threads of each of `workers` trainings run at once: the cores shared out, at least 1."""
+    import os
+
+    return max(1, (os.cpu_count() or 1) // workers)
+
+
 def train_all(
-    train_cfg: TrainConfig, episodes: list, jobs: list[TrainJob], *, device: str, workers: int, log=print
+    train_cfg: TrainConfig,
+    episodes: list,
+    jobs: list[TrainJob],
+    *,
+    device: str,
+    workers: int,
+    log=print,
+    progress: bool = True,
 ) -> dict[tuple[str, int], Path]:
     """Run (or resume) every training; `(tag, seed)` to its final checkpoint.
 
     With `workers` > 1, that many trainings run at once, each in a process of its own with
-    `cores // workers` torch threads, and one bar counts the epochs of all of them. Each
+    `worker_threads(workers)` torch threads, and one bar counts the epochs of all of them
+    (`progress`: the bars are shown). Each
     training is seeded on its own, so the results do not depend on the order or the overlap
     (only on the thread count, through floating-point summation order).
     """
@@ -427,22 +470,21 @@ def train_all(
 
     checkpoints: dict[tuple[str, int], Path] = {}
     if workers <= 1 or len(jobs) <= 1:
-        for job in tqdm(jobs, desc="train", unit="policy", dynamic_ncols=True):
+        for job in tqdm(jobs, desc="train", unit="policy", dynamic_ncols=True, disable=not progress):
             log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed}")
             # An interrupted training resumes from its last checkpoint; a finished one returns at once.
-            result = train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device)
+            result = train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=progress)
             checkpoints[(job.tag, job.seed)] = result.checkpoint
         return checkpoints
 
     import multiprocessing
-    import os
     import queue as queue_module
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     # spawn: a forked child would inherit torch's OpenMP thread pool in an undefined state.
     ctx = multiprocessing.get_context("spawn")
-    progress = ctx.Queue()
-    threads = max(1, (os.cpu_count() or 1) // workers)
+    epochs_done = ctx.Queue()
+    threads = worker_threads(workers)
     # A training finished before this call reports no epochs; count it as done from the start.
     seen = {(job.tag, job.seed): train_cfg.epochs if _finished(job.out_dir) else 0 for job in jobs}
     log(f"train: {len(jobs)} {train_cfg.policy.type} trainings, {workers} at once ({threads} torch thread(s) each)")
@@ -452,18 +494,21 @@ def train_all(
         desc=f"train x{workers}",
         unit="epoch",
         dynamic_ncols=True,
+        disable=not progress,
     )
 
     def drain() -> None:
         while True:
             try:
-                tag, seed, done = progress.get_nowait()
+                tag, seed, done = epochs_done.get_nowait()
             except queue_module.Empty:
                 return
             bar.update(done - seen[(tag, seed)])
             seen[(tag, seed)] = done
 
-    with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker, initargs=(progress, threads)) as pool:
+    with ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(epochs_done, threads)
+    ) as pool:
         pending = {pool.submit(_train_in_worker, train_cfg, list(episodes), job, device): job for job in jobs}
         while pending:
             finished, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
@@ -477,11 +522,22 @@ def train_all(
     return checkpoints
 
 
-def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: str = "", log=print) -> dict[str, Any]:
+def run(
+    cfg: RunConfig,
+    out: str | Path,
+    *,
+    task: Task | None = None,
+    command: str = "",
+    log=print,
+    progress: bool = True,
+    report: bool = True,
+) -> dict[str, Any]:
     """Run (or resume) the main job into the run directory `out`; returns the results.json payload.
 
     Phases: collect (or reuse) the demonstrations and the evaluation sets; train every
-    (space, λ, seed); evaluate each trained policy on the whole set; write the report. A run on
+    (space, λ, seed); evaluate each trained policy on the whole set; write the report (unless
+    not `report`: a sweep's runs, reported together by `pst report`). `progress`: show progress
+    bars (a sweep's runs show none; the sweep has its own). A run on
     a dataset of a task pst does not simulate (`RecordedTask`) trains and stops there: its
     results.json lists the checkpoints and says why nothing was evaluated.
     """
@@ -533,14 +589,20 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
         for kind, lam, seed, tag in todo
     ]
     workers = 1 if resolve_device(cfg.device).type == "cuda" else cfg.workers
-    checkpoints = train_all(cfg.train, episodes, trainings, device=cfg.device, workers=workers, log=log)
+    checkpoints = train_all(
+        cfg.train, episodes, trainings, device=cfg.device, workers=workers, log=log, progress=progress
+    )
     timings["train"] = time.perf_counter() - t0
     if not simulated:
         return _trained_only(cfg, run_dir, task, checkpoints, lam_choice, command, timings, log)
 
     t0 = time.perf_counter()
-    for space_kind, lam, seed, tag in tqdm(todo, desc="evaluate", unit="policy", dynamic_ncols=True):
-        result = evaluate_checkpoint(checkpoints[(tag, seed)], task, sets, cfg.device, seed=cfg.eval_seed + seed)
+    for space_kind, lam, seed, tag in tqdm(
+        todo, desc="evaluate", unit="policy", dynamic_ncols=True, disable=not progress
+    ):
+        result = evaluate_checkpoint(
+            checkpoints[(tag, seed)], task, sets, cfg.device, seed=cfg.eval_seed + seed, progress=progress
+        )
         records = episode_records(result, sets, ood_distance, space=space_kind, lam=lam, policy=cfg.policy, seed=seed)
         write_json_atomic(
             eval_path(tag, seed),
@@ -564,8 +626,9 @@ def run(cfg: RunConfig, out: str | Path, *, task: Task | None = None, command: s
         "a resumed run counts only what it did",
         "episodes": records,
     }
-    results["figures"] = write_report(run_dir, results, records, task, sets, cfg.n_ood_bins)
-    timings["report"] = time.perf_counter() - t0
+    if report:
+        results["figures"] = write_report(run_dir, results, task)
+        timings["report"] = time.perf_counter() - t0
     write_json_atomic(run_dir / "results.json", results)
     return results
 
