@@ -324,7 +324,11 @@ def test_write_report_makes_figures_and_markdown(tmp_path):
         "timings": {"train": 1.0},
         "versions": {"numpy": np.__version__},
     }
-    figures = write_report(tmp_path, results, records, task, sets, n_ood_bins=3)
+    results["config"].update(
+        demo_seed=0, eval_seed=0, eval_id=4, eval_ood=6, n_ood_bins=3, train={"policy": {"type": "mlp"}}
+    )
+    results["episodes"] = records
+    figures = write_report(tmp_path, results, task)
     assert figures == {"binned": "binned.png", "heatmaps": "heatmaps.png", "lambda_ablation": "lambda_ablation.png"}
     for name in figures.values():
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
