@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import socket
 import sys
 from pathlib import Path
 
@@ -230,6 +231,15 @@ def test_a_rerun_skips_finished_runs(pool_sweep, monkeypatch):
     outcome = _sweep(out, {"toy-reach": ReachTask()}, spec=SPEC, workers=2, report=False)
     assert not outcome.done and not outcome.failed and sorted(outcome.skipped) == _names("toy-reach")
     assert len(json.loads((out / "sweep.json").read_text())["invocations"]) == 2
+    # A sweep still running in the directory (its lock held by a live process) is not joined;
+    # a lock left by a dead one is taken over.
+    lock = {"pid": os.getpid(), "host": socket.gethostname()}
+    write_json_atomic(out / "sweep.lock", lock)
+    with pytest.raises(ValueError, match="is running in"):
+        _sweep(out, {"toy-reach": ReachTask()}, spec=SPEC, report=False)
+    write_json_atomic(out / "sweep.lock", {**lock, "pid": 2**22 + 12345})
+    assert len(_sweep(out, {"toy-reach": ReachTask()}, spec=SPEC, report=False).skipped) == 4
+    assert not (out / "sweep.lock").exists()
     # A changed flag is refused before any work, for the whole sweep.
     with pytest.raises(ValueError, match="differs in"):
         _sweep(out, {"toy-reach": ReachTask()}, spec={**SPEC, "epochs": "3"}, workers=2)

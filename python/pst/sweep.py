@@ -10,6 +10,7 @@ A sweep directory::
                       run_config.json, eval_sets.npz, train/, eval/, results.json;
                       running.json while a worker runs it, error.json once it failed twice
     report.md, *.png  `pst report` of every finished run, written at the end of each invocation
+    sweep.lock        while an invocation runs (a second one in the same directory is refused)
 
 A run is named `<env>-<policy>-<tag>-seed<k>-demo<d>-eval<e>`, its tag `P`, `T1`, `T2-lam<λ>` or
 `T2-lamauto` (T2 at the λ of its demonstrations, `--lam auto`), so a name never depends on what
@@ -18,6 +19,7 @@ else the sweep holds: a grid grows by re-running with longer lists into the same
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -55,6 +57,7 @@ if TYPE_CHECKING:
 INDEX = "sweep.json"
 RUNNING = "running.json"
 ERROR = "error.json"
+LOCK = "sweep.lock"
 RESULTS = "results.json"
 ATTEMPTS = 2
 """A failed run is tried once more (after the others were started); then it is reported failed."""
@@ -470,10 +473,6 @@ def run_sweep(
     with the ETA (`progress`). `report`: write `pst report` of every finished run into `out`.
     `data_dir`: the demonstrations' cache (default: `out/data`).
     """
-    from tqdm.auto import tqdm
-
-    from pst.device import resolve_device
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     tasks = tasks or {}
@@ -483,6 +482,37 @@ def run_sweep(
     # here, once, instead of failing each of its runs.
     for r, cfg in runs:
         check_resumable(out / "runs" / r.name, cfg)
+    with _lock(out):
+        return _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, progress, report)
+
+
+@contextlib.contextmanager
+def _lock(out: Path):
+    """Hold `out/sweep.lock` while a sweep runs there: two sweeps in one directory would run the
+    same runs at once. A lock left by a process no longer alive on this host is taken over."""
+    path = out / LOCK
+    if path.exists():
+        try:
+            holder = json.loads(path.read_text())
+        except (OSError, ValueError):
+            holder = {}
+        if holder.get("host") != socket.gethostname() or _alive(int(holder.get("pid", -1))):
+            raise ValueError(
+                f"out: a sweep (pid {holder.get('pid')} on {holder.get('host')}) is running in {out}; wait for it "
+                f"(pst sweep --status {out}), or delete {path} if it is gone"
+            )
+    write_json_atomic(path, {"pid": os.getpid(), "host": socket.gethostname()})
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, progress, report) -> SweepOutcome:
+    """`run_sweep` once its runs are resolved and checked and its directory locked."""
+    from tqdm.auto import tqdm
+
+    from pst.device import resolve_device
 
     cuda = resolve_device(device).type == "cuda"
     if ray is None:
