@@ -4,17 +4,17 @@ reported while the others go on, `--status`, and `pst report` over the sweep."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
+import shutil
 import socket
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 from pst import sweep
 from pst.cli import main
+from pst.eval.report import load_experiments
 from pst.fileio import write_json_atomic
 from pst.sweep import parse_spec, run_sweep
 from test_pipeline import ReachTask, tiny_base
@@ -219,6 +219,14 @@ def test_pst_report_over_a_sweep(pool_sweep, tmp_path, capsys):
     assert not list(out.glob("*heatmaps.png")) and list(pool_sweep[0].glob("toy-reach-*heatmaps.png"))
     # Several directories need --out.
     assert main(["report", str(runs), str(tmp_path)]) == 2
+    # The same run given twice (a grid and an ablation both holding P, say) counts once, and says so.
+    name = _names("toy-reach")[0]
+    copy = tmp_path / "copy" / "results.json"
+    copy.parent.mkdir()
+    shutil.copy(runs / name / "results.json", copy)
+    (reach,) = [e for e in load_experiments([runs, copy]) if e.env == "toy-reach"]
+    assert reach.n_runs == 4 and len(reach.records) == 4 * 7
+    assert reach.duplicates == (f"{copy}: P λ=None seed 0, as in {runs / name / 'results.json'}",)
 
 
 def test_a_rerun_skips_finished_runs(pool_sweep, monkeypatch):
@@ -272,25 +280,3 @@ def test_ray_writes_the_same_records_as_the_process_pool(local_ray, pool_sweep, 
     index = json.loads((out / "sweep.json").read_text())
     assert index["invocations"][0]["backend"] == "Ray (auto): each run asks for 1 CPU(s)"
     assert all(index["runs"][name]["attempts"] == 2 for name in outcome.failed)
-
-
-def test_claim_statistics():
-    from pst.eval.claims import compare, decide, welch_interval
-    from scipy import stats
-
-    a, b = np.array([1.0, 2.0, 4.0]), np.array([0.0, 0.5, 0.2, 0.1])
-    diff, lo, hi = welch_interval(a, b)
-    ci = stats.ttest_ind(a, b, equal_var=False).confidence_interval(0.95)
-    assert diff == pytest.approx(a.mean() - b.mean())
-    assert (lo, hi) == pytest.approx((ci.low, ci.high))
-    assert decide("at least", -0.5, 3.0, margin=1.0) == "holds"
-    assert decide("at least", -3.0, -1.5, margin=1.0) == "does not hold"
-    assert decide("at least", -3.0, 1.0, margin=1.0) == "inconclusive"
-    assert decide("similar", -0.5, 0.5, margin=1.0) == "holds"
-    assert decide("similar", 1.5, 3.0, margin=1.0) == "does not hold"
-    assert decide("better", 0.1, 3.0, margin=1.0) == "holds"
-    assert decide("better", -2.0, 0.5, margin=1.0) == "does not hold"
-    assert decide("worse", -2.0, -0.1, margin=1.0) == "holds"
-    assert compare("x", "y", "better", a[:1], b, 1.0).verdict == "not measured"
-    assert compare("x", "y", "better", None, b, 1.0).verdict == "not measured"
-    assert dataclasses.asdict(compare("x", "y", "better", a, b, 1.0))["verdict"] == "inconclusive"

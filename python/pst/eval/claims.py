@@ -101,7 +101,7 @@ def compare(where: str, what: str, kind: Kind, a: np.ndarray | None, b: np.ndarr
     """A comparison of per-seed values `a` and `b`; None or fewer than 2 values: not measured."""
     empty = np.zeros(0)
     if a is None or b is None:
-        return Comparison(where, what, kind, empty, empty, margin, None, None, None, "not measured", "not run")
+        return Comparison(where, what, kind, empty, empty, margin, None, None, None, "not measured", "no data")
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.size < 2 or b.size < 2:
         note = f"{min(a.size, b.size)} seed(s); needs 2 per side"

@@ -202,13 +202,13 @@ def plot_heatmaps_for(records: list[dict], task: Task, path: str | os.PathLike, 
     `(space, lam)`, one colour scale; the starts are the records' `init`."""
     inits = {r["start"]: r["init"] for r in records}
     order = sorted(inits)
-    positions = np.zeros((max(order) + 1, 2))
-    positions[order] = np.asarray(task.object_position(np.array([inits[i] for i in order])), dtype=np.float64)
+    positions = np.asarray(task.object_position(np.array([inits[i] for i in order])), dtype=np.float64)
+    row = {start: i for i, start in enumerate(order)}
     panels = {}
     for space, lam in variants(records):
         rows = _select(records, space, lam)
         idx, means = mean_per_start(np.array([r["final_reward"] for r in rows]), np.array([r["start"] for r in rows]))
-        panels[variant_label(space, lam, records)] = (positions[idx], means)
+        panels[variant_label(space, lam, records)] = (positions[[row[int(i)] for i in idx]], means)
     return plot_heatmaps(task, panels, path, title)
 
 
@@ -225,6 +225,7 @@ class Experiment:
             the `auto` λ where a run chose it, else the λ nearest the task's own; None without T2.
         sources: the results.json files read.
         task: the task (heat maps), None where pst has no such task any more.
+        duplicates: runs left out because an earlier source held the same space, λ and seed.
         in_figure: whether the statistics figure shows it (one experiment per policy and data).
     """
 
@@ -242,6 +243,7 @@ class Experiment:
     main_lam: float | None
     sources: tuple[str, ...]
     task: Task | None = field(repr=False)
+    duplicates: tuple[str, ...] = ()
     in_figure: bool = True
 
     @property
@@ -264,6 +266,11 @@ class Experiment:
     def slug(self) -> str:
         """A file-name prefix naming the experiment."""
         return f"{self.env}-{self.policy}-{self.profile}-{self.epochs}ep-demo{self.demo_seed}-eval{self.eval_seed}"
+
+    @property
+    def n_runs(self) -> int:
+        """Trainings in the experiment: distinct (space, λ, seed)."""
+        return len({(r["space"], r["lam"], r["seed"]) for r in self.records})
 
     @property
     def seeds(self) -> list[int]:
@@ -331,9 +338,10 @@ def load_experiments(paths: list[str | os.PathLike], tasks: dict[str, Task] | No
 
 def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, Task] | None = None) -> list[Experiment]:
     """Runs (`(source, results.json payload)`) grouped into experiments; runs without evaluation
-    (of a dataset pst does not simulate) are left out. Two runs giving the same space, λ and seed
-    of one experiment, or other starts under the same evaluation seed, raise ValueError naming
-    both. `tasks` stands in for `pst.tasks.get_task`."""
+    (of a dataset pst does not simulate) are left out. A space, λ and seed of an experiment that
+    an earlier source gave already is left out too, and named in `Experiment.duplicates` (e.g. a
+    λ ablation reported with a grid, both holding P); other starts under the same evaluation
+    seed raise ValueError. `tasks` stands in for `pst.tasks.get_task`."""
     from pst.tasks import TASK_NAMES, get_task
 
     groups: dict[tuple, dict[str, Any]] = {}
@@ -354,17 +362,22 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
             cfg.get("n_ood_bins", 5),
             json.dumps(cfg["train"], sort_keys=True),
         )
-        group = groups.setdefault(key, {"records": [], "sources": [], "seen": {}, "inits": {}, "auto": None})
+        group = groups.setdefault(
+            key, {"records": [], "sources": [], "seen": {}, "inits": {}, "auto": None, "duplicates": []}
+        )
+        kept = []
         for r in results["episodes"]:
-            earlier = group["seen"].setdefault((r["space"], r["lam"], r["seed"]), source)
+            run = (r["space"], r["lam"], r["seed"])
+            earlier = group["seen"].setdefault(run, source)
             if earlier != source:
-                raise ValueError(
-                    f"runs: {earlier} and {source} both hold {r['space']} λ={r['lam']} seed {r['seed']} of "
-                    f"{cfg['policy']} on {cfg['env']}; report one of them"
-                )
+                note = f"{source}: {r['space']} λ={r['lam']} seed {r['seed']}, as in {earlier}"
+                if note not in group["duplicates"]:
+                    group["duplicates"].append(note)
+                continue
             if group["inits"].setdefault(r["start"], r["init"]) != r["init"]:
                 raise ValueError(f"runs: {source} was evaluated on other starts than {group['sources'][0]}")
-        group["records"] += results["episodes"]
+            kept.append(r)
+        group["records"] += kept
         group["sources"].append(source)
         if results.get("lam_choice"):
             group["auto"] = results["lam_choice"]["lam"]
@@ -381,7 +394,7 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
         experiments.append(
             Experiment(
                 env, policy, profile, epochs, demos, demo_seed, eval_seed, n_id, n_ood, n_bins,
-                group["records"], main, tuple(group["sources"]), task,
+                group["records"], main, tuple(group["sources"]), task, tuple(group["duplicates"]),
             )
         )  # fmt: skip
     return _choose_shown(sorted(experiments, key=_order))
@@ -401,7 +414,7 @@ def _choose_shown(experiments: list[Experiment]) -> list[Experiment]:
     best: dict[tuple, Experiment] = {}
     for e in experiments:
         key = (e.policy, e.data_key)
-        if key not in best or (len(e.sources), e.epochs) > (len(best[key].sources), best[key].epochs):
+        if key not in best or (e.n_runs, e.epochs) > (best[key].n_runs, best[key].epochs):
             best[key] = e
     chosen = {id(e) for e in best.values()}
     return [dataclasses.replace(e, in_figure=id(e) in chosen) for e in experiments]
@@ -658,7 +671,7 @@ def _describe(e: Experiment) -> str:
     return (
         f"profile `{e.profile}`, {e.epochs} epochs, {e.demos} demonstrations (seed {e.demo_seed}), "
         f"{e.n_id} ID + {e.n_ood} OOD starts (seed {e.eval_seed}); training seeds "
-        f"{', '.join(map(str, e.seeds))}{lam}; {len(e.sources)} results file(s)"
+        f"{', '.join(map(str, e.seeds))}{lam}; {e.n_runs} trainings from {len(e.sources)} results file(s)"
     )
 
 
@@ -691,6 +704,8 @@ def render_experiments(experiments: list[Experiment], names: dict[str, Any], cla
     for e, figures in zip(experiments, names["experiments"]):
         parts += [f"## {e.label}", "", _describe(e) + ".", "", summary_markdown(summary(e.records)), ""]
         parts += [f"![{kind}]({name})" for kind, name in figures.items()] + [""]
+        if e.duplicates:
+            parts += ["Left out, given by an earlier source already: " + "; ".join(e.duplicates) + ".", ""]
     return "\n".join(parts)
 
 
