@@ -12,7 +12,9 @@ three times, each into a fresh directory:
 
 The overhead is split into what a sweep pays once (starting its worker: a new Python importing
 torch; its closing report) and what it pays per run (the rest), so that it can be read off for
-a grid of any size: a paper grid has tens of runs of minutes each.
+a grid of any size: a paper grid has tens of runs of minutes each. On a shared machine the wall
+times of the same run differ by more than the overhead; CPU seconds (the sweep's own process,
+which only schedules, against its workers') are printed too, as they depend far less on the load.
 
     python benches/bench_sweep.py [--demos 50] [--epochs 20] [--eval-id 20] [--eval-ood 40] [--threads 2]
 """
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import tempfile
 import time
 from pathlib import Path
@@ -62,6 +65,7 @@ def main() -> None:
         runs = sweep.prepare(sweep.expand(spec, data, device="cpu"), log=quiet)
 
         torch.set_num_threads(args.threads)
+        cpu0 = resource.getrusage(resource.RUSAGE_SELF)
         t0 = time.perf_counter()
         per_run = []
         for r, cfg in runs:
@@ -69,16 +73,27 @@ def main() -> None:
             pipeline.run(cfg, root / "baseline" / r.name, log=quiet, progress=False, report=False)
             per_run.append(time.perf_counter() - t)
         baseline = time.perf_counter() - t0
-        print(f"  baseline   {baseline:7.1f} s  (runs: {', '.join(f'{s:.1f}' for s in per_run)} s)")
+        baseline_cpu = _cpu(resource.getrusage(resource.RUSAGE_SELF)) - _cpu(cpu0)
+        print(
+            f"  baseline   {baseline:7.1f} s  (runs: {', '.join(f'{s:.1f}' for s in per_run)} s), "
+            f"CPU {baseline_cpu:.1f} s"
+        )
 
         def timed_sweep(name: str, workers: int, threads: int) -> tuple[float, float]:
             out = root / name
+            me, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
             t = time.perf_counter()
             sweep.run_sweep(
                 spec, out, workers=workers, threads=threads, device="cpu", data_dir=data, log=quiet, progress=False,
                 report=False,
             )  # fmt: skip
             runs_done = time.perf_counter() - t
+            main_cpu = _cpu(resource.getrusage(resource.RUSAGE_SELF)) - _cpu(me)
+            worker_cpu = _cpu(resource.getrusage(resource.RUSAGE_CHILDREN)) - _cpu(children)
+            print(
+                f"  {name}  CPU: sweep process {main_cpu:.2f} s (collection check, scheduling, index), "
+                f"workers {worker_cpu:.1f} s = {worker_cpu / baseline_cpu:.3f} x baseline's"
+            )
             t = time.perf_counter()
             from pst.eval.report import report_runs
 
@@ -107,6 +122,10 @@ def main() -> None:
             f"({3600 * len(runs) / two:.0f} vs {3600 * len(runs) / one:.0f} runs/h)"
         )
         print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+def _cpu(usage: resource.struct_rusage) -> float:
+    return usage.ru_utime + usage.ru_stime
 
 
 if __name__ == "__main__":
