@@ -4,6 +4,7 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 
 use numpy::npyffi::{self, npy_intp, PY_ARRAY_API};
 use numpy::{Element, PyArrayDescrMethods, PyArrayDyn};
+use pst_diffik::DiffIkError;
 use pst_pusht_sim::SimError;
 use pst_transforms::error::shape_string;
 use pst_transforms::TransformError;
@@ -16,9 +17,21 @@ pub trait Refusal: std::fmt::Display {
     fn is_memory(&self) -> bool {
         false
     }
+
+    /// The Python exception of the refusal: `MemoryError` or `ValueError`, with its message,
+    /// unless the domain has its own class.
+    fn exception(&self) -> PyErr {
+        if self.is_memory() {
+            PyMemoryError::new_err(self.to_string())
+        } else {
+            PyValueError::new_err(self.to_string())
+        }
+    }
 }
 
 impl Refusal for TransformError {}
+
+impl Refusal for DiffIkError {}
 
 impl Refusal for SimError {
     fn is_memory(&self) -> bool {
@@ -47,17 +60,13 @@ impl Refusal for Failure {
     }
 }
 
-/// The Python exception of a refusal: `MemoryError` or `ValueError`, with its message.
+/// The Python exception of a refusal (see [`Refusal::exception`]).
 pub fn refused(error: impl Refusal) -> PyErr {
-    if error.is_memory() {
-        PyMemoryError::new_err(error.to_string())
-    } else {
-        PyValueError::new_err(error.to_string())
-    }
+    error.exception()
 }
 
-/// Runs `work` with the GIL released. A domain error (bad input) becomes `ValueError` with the
-/// error's message, an allocation failure `MemoryError`; a panic becomes `RuntimeError`
+/// Runs `work` with the GIL released. A domain error becomes its [`Refusal::exception`] (bad
+/// input `ValueError`, an allocation failure `MemoryError`); a panic becomes `RuntimeError`
 /// instead of aborting Python.
 pub fn gate<T, E, F>(py: Python<'_>, work: F) -> PyResult<T>
 where
