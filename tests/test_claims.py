@@ -22,7 +22,8 @@ def _results(policy: str, space: str, lam: float | None, rewards: dict[int, tupl
             episodes.append(
                 {
                     "space": space, "lam": lam, "policy": policy, "seed": seed, "split": "ood" if ood else "id",
-                    "start": start, "init": [float(start), 0.0, 0.0], "ood_distance": 0.5 * ood + 0.25 * (start - N_ID) * ood,
+                    "start": start, "init": [float(start), 0.0, 0.0],
+                    "ood_distance": 0.5 * ood + 0.25 * (start - N_ID) * ood,
                     "final_reward": ood_reward if ood else id_reward, "final_distance": 0.0,
                     "initial_distance": 100.0, "success": False, "progress": 0.0,
                 }

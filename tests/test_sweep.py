@@ -226,7 +226,7 @@ def test_pst_report_over_a_sweep(pool_sweep, tmp_path, capsys):
     shutil.copy(runs / name / "results.json", copy)
     (reach,) = [e for e in load_experiments([runs, copy]) if e.env == "toy-reach"]
     assert reach.n_runs == 4 and len(reach.records) == 4 * 7
-    assert reach.duplicates == (f"{copy}: P λ=None seed 0, as in {runs / name / 'results.json'}",)
+    assert reach.duplicates == (f"{copy}: P seed 0 (as in {runs / name / 'results.json'})",)
 
 
 def test_a_rerun_skips_finished_runs(pool_sweep, monkeypatch):

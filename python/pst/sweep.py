@@ -595,9 +595,8 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
                     )
                     failed.append(r.name)
                     bar.update(1)
-                    write(
-                        f"[{len(skipped) + len(done) + len(failed)}/{len(runs)}] {r.name}: FAILED twice: {_one_line(err)}"
-                    )
+                    count = len(skipped) + len(done) + len(failed)
+                    write(f"[{count}/{len(runs)}] {r.name}: FAILED twice: {_one_line(err)}")
                 save()
     finally:
         bar.close()

@@ -406,16 +406,17 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
             json.dumps(cfg["train"], sort_keys=True),
         )
         group = groups.setdefault(
-            key, {"records": [], "sources": [], "seen": {}, "inits": {}, "auto": None, "duplicates": []}
+            key, {"records": [], "sources": [], "seen": {}, "inits": {}, "auto": None, "duplicates": {}}
         )
         kept = []
         for r in results["episodes"]:
             run = (r["space"], r["lam"], r["seed"])
             earlier = group["seen"].setdefault(run, source)
             if earlier != source:
-                note = f"{source}: {r['space']} λ={r['lam']} seed {r['seed']}, as in {earlier}"
-                if note not in group["duplicates"]:
-                    group["duplicates"].append(note)
+                label = r["space"] if r["lam"] is None else f"{r['space']} λ={r['lam']:g}"
+                same = group["duplicates"].setdefault((source, earlier), [])
+                if f"{label} seed {r['seed']}" not in same:
+                    same.append(f"{label} seed {r['seed']}")
                 continue
             if group["inits"].setdefault(r["start"], r["init"]) != r["init"]:
                 raise ValueError(f"runs: {source} was evaluated on other starts than {group['sources'][0]}")
@@ -427,6 +428,9 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
     tasks = tasks or {}
     experiments = []
     for key, group in groups.items():
+        duplicates = tuple(
+            f"{src}: {', '.join(left)} (as in {first})" for (src, first), left in group["duplicates"].items()
+        )
         env, policy, profile, epochs, demos, demo_seed, eval_seed, n_id, n_ood, n_bins, _ = key
         task = tasks.get(env) or (get_task(env) if env in TASK_NAMES else None)
         lams = sorted({r["lam"] for r in group["records"] if r["space"] == "T2"})
@@ -437,7 +441,7 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
         experiments.append(
             Experiment(
                 env, policy, profile, epochs, demos, demo_seed, eval_seed, n_id, n_ood, n_bins,
-                group["records"], main, tuple(group["sources"]), task, tuple(group["duplicates"]),
+                group["records"], main, tuple(group["sources"]), task, duplicates,
             )
         )  # fmt: skip
     return _choose_shown(sorted(experiments, key=_order))
@@ -753,7 +757,14 @@ def render_experiments(experiments: list[Experiment], names: dict[str, Any], cla
             "",
         ]
     for e, figures in zip(experiments, names["experiments"]):
-        parts += [f"## {e.label}", "", _describe(e) + ".", "", summary_markdown(summary(e.records)), ""]
+        parts += [
+            f"## {e.label}, {e.epochs} epochs",
+            "",
+            _describe(e) + ".",
+            "",
+            summary_markdown(summary(e.records)),
+            "",
+        ]
         parts += [f"![{kind}]({name})" for kind, name in figures.items()] + [""]
         if e.duplicates:
             parts += ["Left out, given by an earlier source already: " + "; ".join(e.duplicates) + ".", ""]
