@@ -13,7 +13,6 @@ rectangle (as for the Meta-World tasks): 0 inside, 1 on the OOD rectangle's edge
 
 from __future__ import annotations
 
-import math
 import zlib
 from typing import TYPE_CHECKING
 
@@ -22,13 +21,13 @@ import numpy as np
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.envs import aloha_pusht as env_mod
-from pst.envs.splits import Split, check_split
-from pst.tasks.base import BatchEnv, Task
+from pst.tasks.base import BatchEnv
+from pst.tasks.regions import RectangleRegionsTask
 from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 from pst.transforms.observation import Observation
 
 if TYPE_CHECKING:
-    from matplotlib.axes import Axes
+    pass
 
 DEMO_TAIL = 20
 """Steps a demonstration goes on after its first success (then it ends): evaluation scores the
@@ -37,10 +36,12 @@ MIN_START_DISTANCE = 0.05
 """Starts with the keypoint closer than this to the target (metres) are redrawn."""
 
 
-class AlohaPushTTask(Task):
+class AlohaPushTTask(RectangleRegionsTask):
     """Push the T to the fixed target with one ALOHA arm, under tracker noise and actuation error."""
 
     name = "aloha-pusht"
+    id_low, id_high = env_mod.ID_LOW, env_mod.ID_HIGH
+    ood_low, ood_high = env_mod.OOD_LOW, env_mod.OOD_HIGH
     layout = Layout(
         pose="SE3",
         entities=("t",),
@@ -103,40 +104,9 @@ class AlohaPushTTask(Task):
             raise ValueError("inits: contains non-finite values")
         return arr
 
-    def sample_initial_states(self, split: Split, n: int, seed: int) -> np.ndarray:
-        """`(n, 3)` starts of `split`, the same for the same seed (rejection sampling)."""
-        check_split(split)
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"n: expected an int >= 0, got {n!r}")
-        rng = np.random.default_rng(seed)
-        low, high = (env_mod.ID_LOW, env_mod.ID_HIGH) if split == "id" else (env_mod.OOD_LOW, env_mod.OOD_HIGH)
-        out = np.empty((0, 3))
-        while len(out) < n:
-            m = 2 * (n - len(out)) + 8
-            cand = np.concatenate((rng.uniform(low, high, (m, 2)), rng.uniform(0.0, 2 * math.pi, (m, 1))), axis=1)
-            keep = np.linalg.norm(cand[:, :2] - env_mod.TARGET, axis=1) >= MIN_START_DISTANCE
-            if split == "ood":
-                keep &= self.ood_distance(cand) > 0.0
-            out = np.concatenate((out, cand[keep]))
-        return out[:n]
-
-    def ood_distance(self, inits: np.ndarray) -> np.ndarray:
-        """`(n,)` the scaled Chebyshev excess over the ID rectangle (module docstring)."""
-        xy = self._check_inits(inits)[:, :2]
-        below = (env_mod.ID_LOW - xy) / (env_mod.ID_LOW - env_mod.OOD_LOW)
-        above = (xy - env_mod.ID_HIGH) / (env_mod.OOD_HIGH - env_mod.ID_HIGH)
-        return np.maximum(np.maximum(below, above).max(axis=1), 0.0)
-
-    def object_position(self, inits: np.ndarray) -> np.ndarray:
-        """`(n, 2)` the T's start `x, y` in metres."""
-        return self._check_inits(inits)[:, :2].copy()
-
-    def draw_id_region(self, ax: Axes) -> None:
-        """The ID rectangle in red."""
-        from matplotlib.patches import Rectangle
-
-        w, h = env_mod.ID_HIGH - env_mod.ID_LOW
-        ax.add_patch(Rectangle(tuple(env_mod.ID_LOW), w, h, fill=False, edgecolor="red", linewidth=1.5))
+    def _feasible(self, inits: np.ndarray) -> np.ndarray:
+        """Starts with the keypoint at least `MIN_START_DISTANCE` from the target."""
+        return np.linalg.norm(inits[:, :2] - env_mod.TARGET, axis=1) >= MIN_START_DISTANCE
 
     def teleop_binding(self) -> _AlohaTeleop:
         """The mouse moves the pusher in the table plane: the pointer's point of the table (on
