@@ -14,24 +14,17 @@ rectangle (as for the Meta-World tasks): 0 inside, 1 on the OOD rectangle's edge
 from __future__ import annotations
 
 import zlib
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.envs import aloha_pusht as env_mod
-from pst.tasks.base import BatchEnv
+from pst.tasks.base import DEMO_TAIL, BatchEnv, batched_expert_episodes
 from pst.tasks.regions import RectangleRegionsTask
 from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 from pst.transforms.observation import Observation
 
-if TYPE_CHECKING:
-    pass
-
-DEMO_TAIL = 20
-"""Steps a demonstration goes on after its first success (then it ends): evaluation scores the
-last step, so the demonstrations show the T left at the target."""
 MIN_START_DISTANCE = 0.05
 """Starts with the keypoint closer than this to the target (metres) are redrawn."""
 
@@ -127,50 +120,10 @@ class AlohaPushTTask(RectangleRegionsTask):
         return self.expert_episodes(self.sample_initial_states("id", n, seed), seed)
 
     def expert_episodes(self, inits: np.ndarray, seed: int) -> list[Episode]:
-        """One expert episode per start of `inits (n, 3)`, stepped together across processes.
-        Each ends `DEMO_TAIL` steps after its first success or at the horizon; all are kept,
-        with `success` recorded. The expert is deterministic and each start's noise is seeded by
-        the start (`make_batch_env`); `seed` is recorded."""
-        from tqdm import tqdm
-
-        inits = self._check_inits(inits)
-        n = len(inits)
-        if n < 1:
-            raise ValueError("inits: expected at least one start, got none")
-        env = self.make_batch_env(inits)
-        try:
-            obs = env.reset()
-            history, actions, rewards = [], [], []
-            length = np.full(n, self.spec.horizon)
-            first = np.full(n, -1)
-            with tqdm(total=self.spec.horizon, desc=f"{self.name} expert", unit="step", leave=False) as bar:
-                for t in range(self.spec.horizon):
-                    action = env_mod.expert(obs)
-                    history.append(obs)
-                    obs, reward, info = env.step(action)
-                    actions.append(action)
-                    rewards.append(reward)
-                    newly = info["is_success"] & (first < 0)
-                    first[newly] = t
-                    length[newly] = np.minimum(t + 1 + DEMO_TAIL, self.spec.horizon)
-                    bar.update()
-                    if t + 1 >= length.max():
-                        break
-        finally:
-            env.close()
-        structured = Observation.stack(history, axis=1)
-        actions_, rewards_ = np.stack(actions, axis=1), np.stack(rewards, axis=1)
-        return [
-            Episode(
-                obs=structured[i, : length[i]],
-                actions=actions_[i, : length[i]],
-                rewards=rewards_[i, : length[i]],
-                init=inits[i],
-                success=bool(first[i] >= 0),
-                meta={"seed": seed, "index": i, "first_success_step": int(first[i])},
-            )
-            for i in range(n)
-        ]
+        """One expert episode per start of `inits (n, 3)`, stepped together across processes
+        (`pst.tasks.base.batched_expert_episodes`). The expert is deterministic and each start's
+        noise is seeded by the start (`make_batch_env`); `seed` is recorded."""
+        return batched_expert_episodes(self, env_mod.expert, self._check_inits(inits), seed)
 
 
 class _AlohaTeleop:

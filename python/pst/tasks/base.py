@@ -23,6 +23,11 @@ if TYPE_CHECKING:
     from pst.envs.splits import Split
     from pst.transforms.problem_space import Kind
 
+DEMO_TAIL = 20
+"""Steps a demonstration goes on after its first success (then it ends): evaluation scores the
+final step of a full-horizon rollout, so the demonstrations show the object held at the goal and
+the agent staying off it, not only the moment it arrives."""
+
 
 class BatchEnv(Protocol):
     """N episodes stepped together, each started from its own initial state."""
@@ -171,3 +176,53 @@ class Task(abc.ABC):
         evaluation starts). A task whose expert cannot start from given states raises
         NotImplementedError."""
         raise NotImplementedError(f"{self.name}: no scripted expert that starts from given initial states")
+
+
+def batched_expert_episodes(task: Task, expert, inits: np.ndarray, seed: int) -> list[Episode]:
+    """One episode of `expert` (`Observation (N, ...)` -> world-frame actions `(N, D_a)`) per
+    start of `inits (n, D_init)`, all stepped together in `task.make_batch_env(inits)`. Each
+    ends `DEMO_TAIL` steps after its first success or at the task's horizon; all are kept, with
+    `success` and the first success step recorded, and `seed` (the caller's) in `meta`."""
+    from tqdm import tqdm
+
+    from pst.data.episode import Episode
+
+    n = len(inits)
+    if n < 1:
+        raise ValueError("inits: expected at least one start, got none")
+    horizon = task.spec.horizon
+    env = task.make_batch_env(inits)
+    try:
+        obs = env.reset()
+        history, actions, rewards = [], [], []
+        length = np.full(n, horizon)
+        first = np.full(n, -1)
+        with tqdm(total=horizon, desc=f"{task.name} expert", unit="step", leave=False) as bar:
+            for t in range(horizon):
+                action = expert(obs)
+                history.append(obs)
+                obs, reward, info = env.step(action)
+                actions.append(action)
+                rewards.append(reward)
+                newly = info["is_success"] & (first < 0)
+                first[newly] = t
+                length[newly] = np.minimum(t + 1 + DEMO_TAIL, horizon)
+                bar.update()
+                bar.set_postfix(success=f"{(first >= 0).mean():.0%}")
+                if t + 1 >= length.max():
+                    break
+    finally:
+        env.close()
+    structured = Observation.stack(history, axis=1)
+    actions_, rewards_ = np.stack(actions, axis=1), np.stack(rewards, axis=1)
+    return [
+        Episode(
+            obs=structured[i, : length[i]],
+            actions=actions_[i, : length[i]],
+            rewards=rewards_[i, : length[i]],
+            init=inits[i],
+            success=bool(first[i] >= 0),
+            meta={"seed": seed, "index": i, "first_success_step": int(first[i])},
+        )
+        for i in range(n)
+    ]

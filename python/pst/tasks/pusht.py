@@ -16,7 +16,7 @@ import numpy as np
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.envs import pusht as _pusht
-from pst.tasks.base import BatchEnv, Task
+from pst.tasks.base import DEMO_TAIL, BatchEnv, Task
 from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 from pst.transforms.observation import Observation
 
@@ -32,10 +32,6 @@ ID_RADII = _pusht.ID_RADII
 """In-distribution keypoint distance from the target, px."""
 OOD_RADII = _pusht.OOD_RADII
 """Out-of-distribution keypoint distance from the target, px."""
-DEMO_TAIL = 20
-"""Steps a demonstration goes on after its first success (then it ends): evaluation scores the
-final step of a full-horizon rollout, so the demonstrations show the T held at the target and
-the agent staying off it, not only the moment it arrives."""
 NO_TRUNCATION = 2**62
 """The vector env's horizon inside this task: the caller (collection, rollouts) decides when an
 episode ends, so the env's own truncation, and the auto-reset after it, are out of reach."""
