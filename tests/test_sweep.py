@@ -173,6 +173,9 @@ def test_a_failed_run_is_tried_once_more_then_reported_while_the_others_go_on(po
     index = json.loads((out / "sweep.json").read_text())["runs"]
     # The flaky run failed once and was tried again; the broken ones failed twice; the others went on.
     assert sorted(e["attempts"] for n, e in index.items() if n.startswith("toy-flaky")) == [1, 1, 1, 2]
+    retried = [e for n, e in index.items() if n.startswith("toy-flaky") and e["attempts"] == 2]
+    assert retried[0]["failed_attempts"] == ["RuntimeError: flaky evaluation (first attempt)"]
+    assert retried[0]["state"] == "done"
     assert sorted(outcome.failed) == _names("toy-broken")
     for name in outcome.failed:
         assert index[name]["attempts"] == 2 and index[name]["state"] == "failed"

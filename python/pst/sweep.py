@@ -4,7 +4,8 @@ process pool (default) or on Ray; every run is resumable and is skipped once fin
 A sweep directory::
 
     sweep.json        the index: the spec and each invocation (command, git commit, backend), and
-                      per run its configuration, state, attempts, versions and git commit
+                      per run its configuration, state, attempts (a failed first attempt's
+                      error), versions and git commit
     data/             the demonstrations, one dataset per (task, count, demonstration seed), shared
     runs/<name>/      one run directory of `pst.pipeline.run` holding one space, λ and seed:
                       run_config.json, eval_sets.npz, train/, eval/, results.json;
@@ -585,6 +586,8 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
                         f"OOD {value['ood']:.4g} ({value['seconds']:.0f} s)"
                     )
                 elif entry["attempts"] < ATTEMPTS:
+                    # Kept in the index: a result that needed a second attempt says why.
+                    entry.setdefault("failed_attempts", []).append(_one_line(err))
                     write(f"sweep: {r.name} failed ({_one_line(err)}); trying it once more")
                     pending[submit(r, cfg)] = (r, cfg)
                 else:
