@@ -394,3 +394,32 @@ def test_demo_and_eval_seeds_choose_the_data_and_the_starts(tmp_path):
         run(dataclasses.replace(base, eval_seed=7), tmp_path / "a", task=ReachTask(), log=lambda *_: None)
     with pytest.raises(ValueError, match="demo_seed"):
         make_run_config("rust-pusht", "mlp", "default", demo_seed=-1)
+
+
+def test_a_run_from_a_git_archive_records_the_archived_commit(tmp_path, monkeypatch):
+    import io
+    import subprocess
+    import tarfile
+    from pathlib import Path
+
+    import pst._archive_commit
+
+    repo = Path(__file__).resolve().parents[1]
+    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
+    archive = subprocess.run(
+        ["git", "-C", str(repo), "archive", "HEAD", "python/pst/_archive_commit.py"], capture_output=True, check=True
+    ).stdout
+    text = tarfile.open(fileobj=io.BytesIO(archive)).extractfile("python/pst/_archive_commit.py").read().decode()
+    namespace: dict = {}
+    exec(text, namespace)
+    assert namespace["COMMIT"] == head.stdout.strip()  # .gitattributes' export-subst wrote it
+
+    # Outside a checkout (git fails), git_commit reports the archive's commit, else unknown.
+    def no_git(*args, **kwargs):
+        raise subprocess.CalledProcessError(128, args[0])
+
+    monkeypatch.setattr(subprocess, "run", no_git)
+    monkeypatch.setattr(pst._archive_commit, "COMMIT", namespace["COMMIT"])
+    assert pipeline.git_commit() == f"{head.stdout.strip()} (archive)"
+    monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
+    assert pipeline.git_commit() == "unknown"

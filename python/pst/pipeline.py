@@ -287,8 +287,11 @@ def versions() -> dict[str, str]:
 
 def git_commit() -> str:
     """The commit of the git checkout pst runs from, `+dirty` when its tracked files have
-    uncommitted changes; `unknown` outside a checkout (an installed wheel)."""
+    uncommitted changes; outside a checkout, the commit of the `git archive` it was exported
+    from (`<commit> (archive)`), else `unknown` (an installed wheel)."""
     import subprocess
+
+    from pst._archive_commit import COMMIT
 
     here = Path(__file__).parent
 
@@ -301,7 +304,7 @@ def git_commit() -> str:
         commit = git("rev-parse", "HEAD")
         dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
+        return "unknown" if COMMIT.startswith("$") else f"{COMMIT} (archive)"
     return commit + ("+dirty" if dirty else "")
 
 
