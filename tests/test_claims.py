@@ -111,3 +111,40 @@ def test_each_claim_compares_what_it_says():
     verdicts = {c.key: c.verdict for c in check_claims(only)}
     assert verdicts["dp-vs-mlp"] == verdicts["small-lam"] == verdicts["t2-vs-t1"] == "not measured"
     assert verdicts["id-similar"] == "does not hold"
+
+
+def test_a_reward_that_is_not_a_distance_takes_its_margin_from_the_tasks_reward_span():
+    import dataclasses
+
+    # Assembly's reward is Meta-World's (0 to 10 on success), not minus a distance in metres:
+    # its δ is a tenth of the span, whatever the starts' initial distances.
+    task = ReachTask()
+    task.spec = dataclasses.replace(task.spec, reward_span=10.0)
+    runs = [
+        ("p", _results("mlp", "P", None, _seeds([5.0, 5.2, 5.1], [2.0, 2.2, 2.1]))),
+        ("t1", _results("mlp", "T1", None, _seeds([5.5, 5.7, 5.6], [2.5, 2.7, 2.6]))),
+    ]
+    (experiment,) = group_experiments(runs, {"toy-reach": task})
+    assert experiment.margin("id") == experiment.margin("ood") == pytest.approx(1.0)
+    claim = {c.key: c for c in check_claims([experiment])}["id-similar"]
+    # P is 0.5 below T1: within δ = 1 (similar), where the initial distance's δ of 10 would hide
+    # any difference and a metre-sized δ would call it different.
+    assert claim.verdict == "holds" and [c.margin for c in claim.comparisons] == pytest.approx([1.0])
+    with pytest.raises(ValueError, match="reward_span"):
+        dataclasses.replace(task.spec, reward_span=0.0)
+
+
+def test_a_sweep_runs_auto_lam_is_the_main_lam():
+    # A sweep resolves `--lam auto` itself and records it as config.auto_lam (no lam_choice):
+    # T2 at that λ is the main comparison, not the λ nearest the task's own (15).
+    auto = _results("mlp", "T2", 40.0, _seeds([-10, -11, -12], [-20, -21, -22]))
+    auto["config"]["auto_lam"] = 40.0
+    runs = [
+        ("p", _results("mlp", "P", None, _seeds([-60, -62, -61], [-90, -92, -91]))),
+        ("t2-15", _results("mlp", "T2", 15.0, _seeds([-10, -12, -11], [-50, -52, -51]))),
+        ("t2-auto", auto),
+    ]
+    (experiment,) = group_experiments(runs, {"toy-reach": ReachTask()})
+    assert experiment.main_lam == 40.0
+    (t2_vs_p,) = {c.key: c for c in check_claims([experiment])}["t2-vs-p"].comparisons
+    assert t2_vs_p.what.startswith("T2 λ=40 − P")

@@ -8,9 +8,10 @@ else the comparison is `not measured`. A bootstrap was not used: with 3 to 8 see
 its intervals are too narrow (a resample of 3 values has at most 10 distinct means).
 
 Whether a comparison holds is decided from the interval `[lo, hi]` and a margin `δ` of
-practical equality: a tenth of the mean initial distance of the compared starts (the task's
-final reward is minus the final distance to the goal, so `δ` is the reward gained by 10% of the
-way to the goal, in the task's own unit):
+practical equality (`Experiment.margin`): a tenth of the mean initial distance of the compared
+starts where the final reward is minus the final distance to the goal (`δ` is then the reward
+gained by 10% of the way to the goal, in the task's own unit), else a tenth of the task's
+`TaskSpec.reward_span` (Assembly's Meta-World reward: 10):
 
     at least   A ≥ B   holds if lo > −δ               does not hold if hi < −δ
     similar    A ≈ B   holds if −δ < lo and hi < δ    does not hold if lo > δ or hi < −δ
@@ -37,7 +38,7 @@ Kind = Literal["at least", "similar", "better", "worse"]
 Verdict = Literal["holds", "does not hold", "inconclusive", "not measured"]
 LEVEL = 0.95
 MARGIN = 0.1
-"""δ as a share of the mean initial distance of the compared starts."""
+"""δ as a share of the mean initial distance of the compared starts, or of the reward span."""
 
 
 @dataclass(frozen=True)

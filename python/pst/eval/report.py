@@ -342,9 +342,13 @@ class Experiment:
         return None if np.isnan(column).any() else column
 
     def margin(self, split: str) -> float:
-        """δ of the claims (`pst.eval.claims`): a tenth of the mean initial distance of the split's starts."""
+        """δ of the claims (`pst.eval.claims`), in the reward's unit: a tenth of the mean initial
+        distance of the split's starts where the reward is minus the distance to the goal, else a
+        tenth of the task's `reward_span` (Assembly: 1 of Meta-World's 10)."""
         from pst.eval.claims import MARGIN
 
+        if self.task is not None and self.task.spec.reward_span is not None:
+            return MARGIN * self.task.spec.reward_span
         starts = {r["start"]: r["initial_distance"] for r in self.records if r["split"] == split}
         return MARGIN * float(np.mean(list(starts.values())))
 
@@ -423,8 +427,12 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
             kept.append(r)
         group["records"] += kept
         group["sources"].append(source)
+        # The λ chosen from the demonstrations: train.py's `lam_choice`, or a sweep run's
+        # `auto_lam` (a sweep resolves `auto` itself and runs T2 at that number).
         if results.get("lam_choice"):
             group["auto"] = results["lam_choice"]["lam"]
+        elif cfg.get("auto_lam") is not None:
+            group["auto"] = cfg["auto_lam"]
     tasks = tasks or {}
     experiments = []
     for key, group in groups.items():

@@ -163,6 +163,7 @@ class AssemblyTask(_MetaWorldTask):
                 # 3600 optimiser steps, twice what the quick profile gives PickPlace (1860).
                 "mlp": QuickProfile(epochs=30, batch_size=256, seeds=3),
             },
+            reward_span=assembly.SUCCESS_REWARD,
         )
         self.id_low, self.id_high = assembly.ID_LOW, assembly.ID_HIGH
         self.ood_low, self.ood_high = assembly.OOD_LOW, assembly.OOD_HIGH

@@ -62,6 +62,8 @@ YAW_RATE = 0.03
 """Largest change of the mocap yaw per env step, in radians (2.4 rad/s)."""
 ALPHA_LIMIT = math.pi / 2
 """Bound in radians of the commanded yaw α."""
+SUCCESS_REWARD = 10.0
+"""The reward once the ring is on the peg (Meta-World's); below it, `(2 grab + 6 in_place) * orientation`."""
 HORIZON = 300
 """Env steps per episode (3.75 s): the yaw-aware expert first succeeds within 195 from any tested start."""
 
@@ -228,7 +230,7 @@ class MetaWorldAssemblyEnv(MetaWorldEnv):
             medium_density=True,
         )
         in_place, success = SawyerNutAssemblyEnvV3._reward_pos(ring, PEG_TOP)
-        reward = 10.0 if success else (2.0 * grab + 6.0 * in_place) * self._orientation_term()
+        reward = SUCCESS_REWARD if success else (2.0 * grab + 6.0 * in_place) * self._orientation_term()
         return float(reward), {"distance": float(np.linalg.norm(ring - PEG_TOP)), "is_success": bool(success)}
 
     def _orientation_term(self) -> float:
