@@ -356,3 +356,19 @@ def test_one_seed_summary_has_null_std_and_says_so():
     assert stds and all(s is None for s in stds)
     json.dumps(rows, allow_nan=False)  # strict JSON
     assert "(1 seed)" in summary_markdown(rows)
+
+
+def test_summary_shows_rewards_in_metres_to_three_significant_digits():
+    from pst.eval.report import summary_markdown
+
+    def row(id_reward: float, ood_reward: float) -> dict:
+        stat = {"mean": 0.5, "std": 0.1}
+        return {
+            "label": "P",
+            "seeds": [0, 1],
+            "id": {"final_reward": {"mean": id_reward, "std": 0.0064}, "success": stat, "progress": stat},
+            "ood": {"final_reward": {"mean": ood_reward, "std": 0.0203}, "success": stat, "progress": stat},
+        }
+
+    assert "| -0.060 ± 0.006 | -0.336 ± 0.020 |" in summary_markdown([row(-0.0604, -0.3360)])
+    assert "| -39.54 ± 0.01 | -317.25 ± 0.02 |" in summary_markdown([row(-39.54, -317.25)])

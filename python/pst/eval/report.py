@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -569,9 +570,13 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
         "| OOD progress |",
         "|---|---|---|---|---|---|---|---|",
     ]
+    # Rewards to three significant digits of the largest (PickPlace's are metres: -0.0604, not -0.06).
+    means = [abs(row[split]["final_reward"]["mean"]) for row in rows for split in ("id", "ood")]
+    scale = max([m for m in means if m is not None and m > 0], default=1.0)
+    reward_digits = max(2, 2 - math.floor(math.log10(scale)))
     for row in rows:
         cells = [row["label"], str(len(row["seeds"]))]
-        for metric, digits in (("final_reward", 2), ("success", 2), ("progress", 2)):
+        for metric, digits in (("final_reward", reward_digits), ("success", 2), ("progress", 2)):
             cells += [_fmt(row["id"][metric], digits), _fmt(row["ood"][metric], digits)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
