@@ -23,7 +23,15 @@ import numpy as np
 from mcap.records import Channel, Footer, Header, Message, Metadata
 from mcap.stream_reader import StreamReader
 from mcap.writer import MCAP0_MAGIC
-from pst.data.dataset import Dataset, DatasetError, DatasetMetadata, Layout, read_dataset, write_dataset
+from pst.data.dataset import (
+    Dataset,
+    DatasetError,
+    DatasetMetadata,
+    Layout,
+    _checked,
+    read_dataset,
+    write_dataset,
+)
 from pst.data.episode import Episode
 from pst.transforms.observation import Observation
 
@@ -53,21 +61,8 @@ def _episodes(n: int, T: int) -> list[Episode]:
 
 
 # The Python reader of pst.data.dataset before crates/pst-dataset (commit ab86b1a), unchanged
-# but for its names: the baseline of this benchmark, used nowhere else.
-
-
-def _checked(value: Any, shape: tuple[int, ...], where: str, expected: str) -> np.ndarray:
-    try:
-        array = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{where}: expected a float array of shape {expected}") from err
-    if array.size == 0 and array.shape == shape[: array.ndim] and 0 in shape:
-        array = array.reshape(shape)
-    if array.shape != shape:
-        raise ValueError(f"{where}: expected shape {expected} = {shape}, got {array.shape}")
-    if not np.isfinite(array).all():
-        raise ValueError(f"{where}: contains non-finite values")
-    return array
+# but for its names (its array check is the package's `_checked`, which it still uses): the
+# baseline of this benchmark, used nowhere else.
 
 
 def _parse_metadata(record: dict[str, str]) -> DatasetMetadata:
