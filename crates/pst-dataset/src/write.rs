@@ -65,6 +65,16 @@ pub fn write(
     let sequence = |n: usize| {
         u32::try_from(n).map_err(|_| WriteError("more than 2^32 steps or episodes".into()))
     };
+    // One message on `channel`, numbered `n` on it, logged at the file's `tick`-th step.
+    let emit = |writer: &mut Writer<_>, channel: u16, n: usize, tick: usize, data: &[u8]| {
+        let header = MessageHeader {
+            channel_id: channel,
+            sequence: sequence(n)?,
+            log_time: time(tick),
+            publish_time: time(tick),
+        };
+        writer.write_to_known_channel(&header, data).map_err(fail)
+    };
     let mut data = Vec::with_capacity(512);
     let mut tick = 0;
     for (index, episode) in episodes.iter().enumerate() {
@@ -73,28 +83,12 @@ pub fn write(
                 std::array::from_fn(|i| &fields[i][tick * widths[i]..(tick + 1) * widths[i]]);
             data.clear();
             message.write(&mut data, index, t, &values);
-            let header = MessageHeader {
-                channel_id: step_channel,
-                sequence: sequence(tick)?,
-                log_time: time(tick),
-                publish_time: time(tick),
-            };
-            writer
-                .write_to_known_channel(&header, &data)
-                .map_err(fail)?;
+            emit(&mut writer, step_channel, tick, tick, &data)?;
             tick += 1;
         }
         data.clear();
         episode_message(&mut data, index, episode);
-        let header = MessageHeader {
-            channel_id: episode_channel,
-            sequence: sequence(index)?,
-            log_time: time(tick),
-            publish_time: time(tick),
-        };
-        writer
-            .write_to_known_channel(&header, &data)
-            .map_err(fail)?;
+        emit(&mut writer, episode_channel, index, tick, &data)?;
     }
     writer
         .write_metadata(&McapMetadata {
