@@ -325,34 +325,18 @@ fn a_hand_written_file_reads_and_its_damage_is_named() {
         "episode 0: expected steps 0..1, found 1",
     );
     is_content(one(STEP0), "two messages of step 0");
-    is_content(
-        one(&STEP1.replace("\"step\":1", "\"step\":2")),
-        "step 2 is past its length 2",
-    );
-    is_content(
-        one(&STEP1.replace("[1,2,3]", "[1,2]")),
-        "ee: an array of 3 numbers",
-    );
-    is_content(
-        one(&STEP1.replace("[9,10]", "[9,10,11]")),
-        "action: more than 2 numbers",
-    );
-    is_content(
-        one(&STEP1.replace("block", "blok")),
-        "entities: unknown name \"blok\"",
-    );
-    is_content(
-        one(&STEP1.replace("{\"goal\":[7,8]}", "{}")),
-        "targets: no \"goal\"",
-    );
-    is_content(
-        one(&STEP1.replace(",\"reward\":-1.5", "")),
-        "missing field `reward`",
-    );
-    is_content(
-        one(&STEP1.replace("-1.5", "\"x\"")),
-        "message 1 on /pst/step",
-    );
+    // One edit of step 1 each, and what the error must say.
+    for (from, to, expected) in [
+        ("\"step\":1", "\"step\":2", "step 2 is past its length 2"),
+        ("[1,2,3]", "[1,2]", "ee: an array of 3 numbers"),
+        ("[9,10]", "[9,10,11]", "action: more than 2 numbers"),
+        ("block", "blok", "entities: unknown name \"blok\""),
+        ("{\"goal\":[7,8]}", "{}", "targets: no \"goal\""),
+        (",\"reward\":-1.5", "", "missing field `reward`"),
+        ("-1.5", "\"x\"", "message 1 on /pst/step"),
+    ] {
+        is_content(one(&STEP1.replace(from, to)), expected);
+    }
     is_content(one(&STEP1[..50]), "not a valid pst.Step message");
     is_content(one(&STEP1.replace("-1.5", "1e999")), "/pst/step");
 
