@@ -372,3 +372,16 @@ def test_summary_shows_rewards_in_metres_to_three_significant_digits():
 
     assert "| -0.060 ± 0.006 | -0.336 ± 0.020 |" in summary_markdown([row(-0.0604, -0.3360)])
     assert "| -39.54 ± 0.01 | -317.25 ± 0.02 |" in summary_markdown([row(-39.54, -317.25)])
+
+
+def test_summary_with_a_split_not_evaluated_says_n_a():
+    from pst.eval.report import summary_markdown
+
+    stat, missing = {"mean": 0.5, "std": 0.1}, {"mean": None, "std": None}
+    row = {
+        "label": "P",
+        "seeds": [0, 1],
+        "id": {"final_reward": {"mean": -0.0604, "std": 0.0064}, "success": stat, "progress": stat},
+        "ood": {"final_reward": missing, "success": missing, "progress": missing},
+    }
+    assert "| -0.0604 ± 0.0064 | n/a |" in summary_markdown([row])  # 3 digits of 0.0604

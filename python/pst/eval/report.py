@@ -571,8 +571,8 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
     # Rewards to three significant digits of the largest (PickPlace's are metres: -0.0604, not -0.06).
-    means = [abs(row[split]["final_reward"]["mean"]) for row in rows for split in ("id", "ood")]
-    scale = max([m for m in means if m is not None and m > 0], default=1.0)
+    means = [row[split]["final_reward"]["mean"] for row in rows for split in ("id", "ood")]
+    scale = max([abs(m) for m in means if m is not None and m != 0], default=1.0)
     reward_digits = max(2, 2 - math.floor(math.log10(scale)))
     for row in rows:
         cells = [row["label"], str(len(row["seeds"]))]
