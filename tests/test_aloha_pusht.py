@@ -15,7 +15,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pst.envs import aloha_pusht as E
 from pst.eval.report import EPISODE_KEYS
+from pst.pipeline import make_run_config
 from pst.tasks import get_task
+from pst.tasks.spec import QUICK
 from pst.transforms.observation import Observation
 
 
@@ -188,6 +190,20 @@ def test_task_spec_is_the_papers_pusht_real_column():
     id_inits = task.sample_initial_states("id", 200, seed=1)
     assert np.all(task.ood_distance(id_inits) == 0)
     assert np.all(np.linalg.norm(id_inits[:, :2] - E.TARGET, axis=1) >= 0.05)
+
+
+def test_default_dp_profile_is_the_cpu_recipe_with_pusht_reals_execution():
+    """The paper's 9 M-parameter DP does not learn in a CPU's step budget (docs/RESULTS.md): the
+    default profile must be the recipe that does (`QUICK`), not the paper's network."""
+    cfg = make_run_config("aloha-pusht", "diffusion")
+    cpu = QUICK["diffusion"]
+    policy = cfg.train.policy
+    for name, value in cpu.policy.items():
+        if name != "num_inference_steps":
+            assert getattr(policy, name) == value, name
+    assert (policy.n_action_steps, policy.num_inference_steps, policy.sampler) == (6, 16, "ddim")
+    assert (cfg.train.batch_size, cfg.workers, len(cfg.seeds)) == (cpu.batch_size, cpu.workers, cpu.seeds)
+    assert (cfg.eval_id, cfg.eval_ood) == (100, 450)
 
 
 def test_train_py_runs_end_to_end(train_py):

@@ -32,7 +32,7 @@ from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
 from pst.policies.config import config_from_dict
 from pst.tasks.base import Task
-from pst.tasks.spec import QuickProfile
+from pst.tasks.spec import QUICK
 from pst.train.config import PolicyType, TrainConfig, paper_config
 from pst.transforms.locality import AUTO_LAM
 from pst.transforms.problem_space import Kind
@@ -47,44 +47,6 @@ SPACES: tuple[Kind, ...] = get_args(Kind)
 POLICIES: tuple[PolicyType, ...] = get_args(PolicyType)
 PROFILES: tuple[Profile, ...] = get_args(Profile)
 DEVICES: tuple[Device, ...] = get_args(Device)
-
-
-QUICK: dict[PolicyType, QuickProfile] = {
-    "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3),
-    # The paper's 9 M-parameter transformer at lr 1e-4 with noise prediction learns nothing in
-    # the few thousand optimiser steps a 2-core CPU affords (docs/RESULTS.md, "The Diffusion Policy
-    # on a CPU"); this profile is the measured recipe that does. What differs from the paper:
-    "diffusion": QuickProfile(
-        # 120 epochs (10,800 steps): at 80, T2's ID success was 0.77 +- 0.12 and still rising.
-        epochs=120,
-        batch_size=128,
-        seeds=3,
-        checkpoint_every=10,
-        # This small transformer's matrix products are too small to keep two threads busy, and a
-        # two-thread step stalls whenever anything else takes a core: two one-thread trainings
-        # at once do more work (docs/BENCHMARKS.md, Training). Three: the 9 trainings of a run are
-        # then 3 rounds that keep both cores busy, where two at once leave the ninth alone on one.
-        workers=3,
-        policy={
-            "n_layers": 4,
-            "d_model": 64,
-            # A transformer encoder over the condition tokens (Chi et al.'s own option), in place
-            # of their per-token MLP: the observation reaches the decoder from the first steps.
-            "n_cond_layers": 2,
-            # Regress the clean chunk, not the noise, at a 10x learning rate: what learns in a few
-            # thousand steps (noise prediction at lr 1e-4 stays flat).
-            "prediction_type": "sample",
-            "lr": 1e-3,
-            "weight_decay": 1e-3,
-            "warmup_steps": 200,
-            # Dropout 0.01: drawing its random masks is slow on a CPU, for a regulariser this small.
-            "attn_dropout": 0.0,
-            "sampler": "ddim",
-            "num_inference_steps": 8,
-        },
-    ),
-}
-"""The `default` profile of each policy class, for a task that names none of its own (`TaskSpec.quick`)."""
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ rectangle (as for the Meta-World tasks): 0 inside, 1 on the OOD rectangle's edge
 
 from __future__ import annotations
 
+import dataclasses
 import zlib
 
 import numpy as np
@@ -22,7 +23,7 @@ from pst.data.episode import Episode
 from pst.envs import aloha_pusht as env_mod
 from pst.tasks.base import DEMO_TAIL, BatchEnv, batched_expert_episodes
 from pst.tasks.regions import RectangleRegionsTask
-from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
+from pst.tasks.spec import QUICK, PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 from pst.transforms.observation import Observation
 
 MIN_START_DISTANCE = 0.05
@@ -74,7 +75,16 @@ class AlohaPushTTask(RectangleRegionsTask):
         },
         quick={
             "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3, eval_id=100, eval_ood=450),
-            "diffusion": QuickProfile(epochs=100, batch_size=256, seeds=1, eval_id=100, eval_ood=450),
+            # The CPU recipe that learns on PushT (`QUICK`), at PushT's optimiser-step budget: 25.9 k
+            # demonstrated steps at batch 128 are 203 steps per epoch, 54 epochs ~ PushT's 10,800
+            # steps. From the paper's PushT-Real column: T_A,e 6 and DDIM with 16 steps.
+            "diffusion": dataclasses.replace(
+                QUICK["diffusion"],
+                epochs=54,
+                eval_id=100,
+                eval_ood=450,
+                policy={**QUICK["diffusion"].policy, "n_action_steps": 6, "num_inference_steps": 16},
+            ),
         },
     )
 

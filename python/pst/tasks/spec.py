@@ -102,7 +102,7 @@ class TaskSpec:
     """The paper's training of each policy class on the task."""
     quick: Mapping[PolicyType, QuickProfile] = dataclasses.field(default_factory=dict)
     """The task's own `default` profile of a policy class, in place of the policy's generic one
-    (`pst.pipeline.QUICK`)."""
+    (`QUICK`)."""
     reward_span: float | None = None
     """None where the reward is minus the distance to the goal; else the reward's rise from a
     start to success (Assembly's Meta-World reward: 10), which sets the claims' margin
@@ -132,3 +132,41 @@ def _check_counts(obj: object, names: tuple[str, ...], *, optional: bool = False
             continue
         if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
             raise ValueError(f"{name}: expected an int >= 1, got {value!r}")
+
+
+QUICK: dict[PolicyType, QuickProfile] = {
+    "mlp": QuickProfile(epochs=60, batch_size=256, seeds=3),
+    # The paper's 9 M-parameter transformer at lr 1e-4 with noise prediction learns nothing in
+    # the few thousand optimiser steps a 2-core CPU affords (docs/RESULTS.md, "The Diffusion Policy
+    # on a CPU"); this profile is the measured recipe that does. What differs from the paper:
+    "diffusion": QuickProfile(
+        # 120 epochs (10,800 steps): at 80, T2's ID success was 0.77 +- 0.12 and still rising.
+        epochs=120,
+        batch_size=128,
+        seeds=3,
+        checkpoint_every=10,
+        # This small transformer's matrix products are too small to keep two threads busy, and a
+        # two-thread step stalls whenever anything else takes a core: two one-thread trainings
+        # at once do more work (docs/BENCHMARKS.md, Training). Three: the 9 trainings of a run are
+        # then 3 rounds that keep both cores busy, where two at once leave the ninth alone on one.
+        workers=3,
+        policy={
+            "n_layers": 4,
+            "d_model": 64,
+            # A transformer encoder over the condition tokens (Chi et al.'s own option), in place
+            # of their per-token MLP: the observation reaches the decoder from the first steps.
+            "n_cond_layers": 2,
+            # Regress the clean chunk, not the noise, at a 10x learning rate: what learns in a few
+            # thousand steps (noise prediction at lr 1e-4 stays flat).
+            "prediction_type": "sample",
+            "lr": 1e-3,
+            "weight_decay": 1e-3,
+            "warmup_steps": 200,
+            # Dropout 0.01: drawing its random masks is slow on a CPU, for a regulariser this small.
+            "attn_dropout": 0.0,
+            "sampler": "ddim",
+            "num_inference_steps": 8,
+        },
+    ),
+}
+"""The `default` profile of each policy class, for a task that names none of its own (`TaskSpec.quick`)."""
