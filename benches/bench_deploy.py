@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import torch
 from pst.deploy import PolicyRunner
-from pst.pipeline import QUICK
 from pst.policies import DiffusionConfig, MLPConfig
 from pst.tasks import get_task
+from pst.tasks.spec import QUICK
 from pst.train import TrainConfig, train
 
 TARGETS_MS = {"mlp": 2.0, "diffusion": 100.0}

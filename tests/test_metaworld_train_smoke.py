@@ -11,6 +11,7 @@ import pytest
 from pst.eval.report import EPISODE_KEYS
 from pst.pipeline import make_run_config
 from pst.tasks import get_task
+from pst.tasks.spec import QUICK
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,15 +58,13 @@ def test_paper_profile_resolves_to_the_papers_numbers(env):
 
 
 def test_quick_profile_of_assembly_trains_half_the_epochs():
-    from pst import pipeline
-
     quick = get_task("metaworld-assembly").spec.quick["mlp"]
     asm = make_run_config("metaworld-assembly", "mlp", "default")
     assert (asm.train.epochs, asm.train.batch_size, len(asm.seeds)) == (quick.epochs, quick.batch_size, quick.seeds)
-    assert asm.train.epochs == pipeline.QUICK["mlp"].epochs // 2
+    assert asm.train.epochs == QUICK["mlp"].epochs // 2
     # Only the training length differs: the network, demos and evaluation sets are the paper's.
     paper = make_run_config("metaworld-assembly", "mlp", "paper")
     assert asm.train.policy == paper.train.policy
     assert (asm.demos, asm.eval_id, asm.eval_ood) == (200, 100, 450)
     pick = make_run_config("metaworld-pickplace", "mlp", "default")
-    assert pick.train.epochs == pipeline.QUICK["mlp"].epochs
+    assert pick.train.epochs == QUICK["mlp"].epochs

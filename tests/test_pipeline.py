@@ -15,6 +15,7 @@ from pst.eval.report import EPISODE_KEYS
 from pst.pipeline import make_run_config, run, summary_screen
 from pst.policies import MLPConfig
 from pst.tasks import PaperRecipe, QuickProfile, SpaceTemplate, Task, TaskSpec, get_task
+from pst.tasks.spec import QUICK
 from pst.train import TrainConfig, paper_config
 from pst.transforms.observation import Observation
 
@@ -157,7 +158,7 @@ def test_profiles_resolve_to_the_paper_or_the_quick_values():
     assert quick.train.policy == paper.train.policy
     dq = make_run_config("rust-pusht", "diffusion", "default")
     dq_paper = dp.train.policy
-    q = pipeline.QUICK["diffusion"]
+    q = QUICK["diffusion"]
     assert (dq.train.epochs, dq.train.batch_size, len(dq.seeds), dq.train.precision) == (q.epochs, 128, 3, "fp32")
     assert (dq.demos, dq.eval_id, dq.eval_ood) == (spec.n_demos, spec.n_eval_id, spec.n_eval_ood)
     # The CPU recipe as documented (docs/RESULTS.md): a smaller transformer with a condition
@@ -183,7 +184,7 @@ def test_a_tasks_own_recipes_set_its_profiles():
     assert (quick.train.epochs, quick.train.batch_size, quick.seeds, quick.demos, quick.workers) == (5, 8, (0, 1), 3, 2)
     # A task without its own quick profile gets the policy's.
     generic = make_run_config("toy-reach", "mlp", "default", task=ReachTask())
-    assert (generic.train.epochs, len(generic.seeds)) == (pipeline.QUICK["mlp"].epochs, pipeline.QUICK["mlp"].seeds)
+    assert (generic.train.epochs, len(generic.seeds)) == (QUICK["mlp"].epochs, QUICK["mlp"].seeds)
 
 
 def test_explicit_options_override_the_profile():
