@@ -308,3 +308,18 @@ def test_render_gives_frames(monkeypatch):
     assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
     assert frame.std() > 10
     env.close()
+
+
+@pytest.mark.parametrize("env_id", ["pst/MetaWorldPickPlace-v0", "pst/MetaWorldAssembly-v0"])
+def test_textures_are_left_out_without_a_render_mode(env_id):
+    """An evaluation holds one model copy per start; a model that is never drawn needs no
+    textures (a third of its memory). A rendering env keeps them."""
+    plain = gym.make(env_id).unwrapped
+    drawn = gym.make(env_id, render_mode="rgb_array").unwrapped
+    assert plain.model.ntex == 0 and plain.model.tex_data.size == 0
+    assert drawn.model.ntex > 0 and drawn.model.tex_data.nbytes > 1_000_000
+    # Everything the physics reads is the same model.
+    for name in ("body_pos", "body_mass", "geom_size", "geom_friction", "mesh_vert", "dof_damping"):
+        np.testing.assert_array_equal(getattr(plain.model, name), getattr(drawn.model, name), err_msg=name)
+    plain.close()
+    drawn.close()

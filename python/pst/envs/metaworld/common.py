@@ -52,17 +52,38 @@ _COMPILED: dict[tuple, mujoco.MjModel] = {}
 
 class CompiledOnce:
     """Mixin for a stock Meta-World env class (put it first in the bases): its MuJoCo model is
-    compiled once per process and each instance gets a copy of it.
+    compiled once per process, from the env's XML through `_edit_spec`, and each instance gets a
+    copy of it.
 
     Compiling is 95% of making an env (about 0.13 s; a copy takes 15 ms), and an evaluation
     makes one env per start in its worker processes. Each instance owns its copy, so envs may
-    edit their model (goal sites, the peg) without affecting one another.
+    edit their model (goal sites, the peg) without affecting one another. An env made without a
+    render mode gets a model without textures: they are 6 of PickPlace's 21 MB per copy and
+    only drawn, so the physics is the same.
     """
 
+    def __init__(self, *args: Any, render_mode: str | None = None, **kwargs: Any) -> None:
+        self._textured = render_mode is not None  # read by _initialize_simulation, called below
+        super().__init__(*args, render_mode=render_mode, **kwargs)  # type: ignore[call-arg]
+
+    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
+        """Change the stock model before it is compiled (default: not at all)."""
+
     def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        key = (type(self), self.fullpath, self.width, self.height)
+        key = (type(self), self.fullpath, self.width, self.height, self._textured)  # type: ignore[attr-defined]
         if key not in _COMPILED:
-            _COMPILED[key], _ = super()._initialize_simulation()  # type: ignore[misc]
+            spec = mujoco.MjSpec.from_file(self.fullpath)  # type: ignore[attr-defined]
+            self._edit_spec(spec)
+            if not self._textured:
+                for material in spec.materials:
+                    material.textures = [""] * len(material.textures)
+                for texture in list(spec.textures):
+                    texture.delete()
+            model = spec.compile()
+            # gymnasium's MujocoEnv: grow the offscreen framebuffer to the render size.
+            model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)  # type: ignore[attr-defined]
+            model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)  # type: ignore[attr-defined]
+            _COMPILED[key] = model
         model = copy.copy(_COMPILED[key])
         return model, mujoco.MjData(model)
 

@@ -63,22 +63,13 @@ def within_reach(pose: np.ndarray) -> np.ndarray:
     return np.hypot(pose[..., 0] - 0.005, pose[..., 1]) <= REACH_RADIUS
 
 
-class _CubeModel(SawyerPickPlaceEnvV3):
-    """The stock env with the cylinder swapped for a cube when the model is compiled."""
+class _CubePickPlaceSim(CompiledOnce, SawyerPickPlaceEnvV3):
+    """The stock env with the cylinder swapped for a cube, compiled once per process."""
 
-    def _initialize_simulation(self) -> tuple[mujoco.MjModel, mujoco.MjData]:
-        spec = mujoco.MjSpec.from_file(self.fullpath)
+    def _edit_spec(self, spec: mujoco.MjSpec) -> None:
         geom = spec.geom("objGeom")
         geom.type = mujoco.mjtGeom.mjGEOM_BOX
         geom.size = [CUBE_HALF_WIDTH] * 3
-        model = spec.compile()
-        model.vis.global_.offwidth = max(model.vis.global_.offwidth, self.width)
-        model.vis.global_.offheight = max(model.vis.global_.offheight, self.height)
-        return model, mujoco.MjData(model)
-
-
-class _CubePickPlaceSim(CompiledOnce, _CubeModel):
-    """`_CubeModel`, compiled once per process."""
 
 
 class MetaWorldPickPlaceEnv(MetaWorldEnv):
