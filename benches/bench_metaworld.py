@@ -6,16 +6,21 @@ cube (the same physics as pst's env, so the ratio there is the cost of pst's ste
 All envs step the same seeded random actions (Assembly's α uniform in [-π/2, π/2]) and reset
 when their episode ends (stock: 500 steps; pst: the task horizon). Also timed: resets alone,
 and a 2-worker `ProcessBatchEnv` of 50 envs against the same 50 envs stepped in one process.
+Also measured: memory per env (an evaluation holds one env per start), as the growth of the
+resident set over `--memory-envs` envs made and reset, each kind in a fresh process; pst's envs
+with and without a render mode (without one they leave the textures out).
 
-    python benches/bench_metaworld.py [--steps 3000] [--repeats 3]
+    python benches/bench_metaworld.py [--steps 3000] [--repeats 3] [--memory-envs 30]
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import time
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 
 import metaworld
 import numpy as np
@@ -93,10 +98,40 @@ def _batch(n_envs: int, steps: int) -> tuple[float, float]:
     return serial, parallel
 
 
+_MEMORY_ROWS = {
+    "stock pick-place-v3 (cylinder)": lambda: _stock("pick-place-v3"),
+    "pst/MetaWorldPickPlace-v0": MetaWorldPickPlaceEnv,
+    "pst/MetaWorldPickPlace-v0, rgb_array": lambda: MetaWorldPickPlaceEnv(render_mode="rgb_array"),
+    "stock assembly-v3": lambda: _stock("assembly-v3"),
+    "pst/MetaWorldAssembly-v0": MetaWorldAssemblyEnv,
+    "pst/MetaWorldAssembly-v0, rgb_array": lambda: MetaWorldAssemblyEnv(render_mode="rgb_array"),
+}
+
+
+def _resident_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 1e6
+
+
+def _mb_per_env(label: str, n: int) -> float:
+    """Resident-set growth per env over `n` envs of kind `label` (after a first one, which
+    pays for the process's one-off allocations), each reset once."""
+    warnings.simplefilter("ignore")
+    make = _MEMORY_ROWS[label]
+    envs = [make()]
+    envs[0].reset(seed=0)
+    before = _resident_mb()
+    for _ in range(n):
+        envs.append(make())
+        envs[-1].reset(seed=0)
+    return (_resident_mb() - before) / n
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--memory-envs", type=int, default=30)
     args = parser.parse_args()
     warnings.simplefilter("ignore")  # Meta-World's MT1 warns about its own spaces
 
@@ -128,6 +163,20 @@ def main() -> None:
         f"50 Assembly envs: one process {serial:.0f} steps/s, ProcessBatchEnv(2 workers) {parallel:.0f} steps/s "
         f"({parallel / serial:.2f}x)"
     )
+    print(f"memory per env, resident-set growth over {args.memory_envs} envs, each kind in a fresh process")
+    mb = {}
+    for label in _MEMORY_ROWS:
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            mb[label] = pool.submit(_mb_per_env, label, args.memory_envs).result()
+        print(f"  {label:38s} {mb[label]:6.1f} MB")
+    for pst_label, stock_label in (
+        ("pst/MetaWorldPickPlace-v0", "stock pick-place-v3 (cylinder)"),
+        ("pst/MetaWorldAssembly-v0", "stock assembly-v3"),
+    ):
+        print(
+            f"  {pst_label} vs {stock_label}: {mb[pst_label] / mb[stock_label]:.2f}x memory, "
+            f"vs its rgb_array env {mb[pst_label] / mb[pst_label + ', rgb_array']:.2f}x"
+        )
 
 
 if __name__ == "__main__":
