@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 
 import numpy as np
 import pytest
@@ -424,3 +425,29 @@ def test_a_run_from_a_git_archive_records_the_archived_commit(tmp_path, monkeypa
     assert pipeline.git_commit() == f"{head.stdout.strip()} (archive)"
     monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
     assert pipeline.git_commit() == "unknown"
+
+
+def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp_path, monkeypatch):
+    """pyenv keeps site-packages inside its own git checkout: pst installed there is no checkout
+    of pst, and must not report pyenv's commit."""
+    import shutil
+    import subprocess
+
+    import pst._archive_commit
+
+    outer = tmp_path / "prefix"
+    installed = outer / "site-packages" / "pst"
+    installed.mkdir(parents=True)
+    shutil.copy(pipeline.__file__, installed / "pipeline.py")
+    (outer / "README").write_text("another project")
+    env = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
+    for args in (["init", "-q"], ["add", "README"], ["commit", "-q", "-m", "x"]):
+        subprocess.run(["git", "-C", str(outer), *args], check=True, env={**os.environ, **env})
+    monkeypatch.setattr(pipeline, "__file__", str(installed / "pipeline.py"))
+    monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
+    assert pipeline.git_commit() == "unknown"
+    # The same file tracked by that repository is a checkout: its commit is recorded.
+    subprocess.run(["git", "-C", str(outer), "add", "site-packages"], check=True)
+    subprocess.run(["git", "-C", str(outer), "commit", "-q", "-m", "y"], check=True, env={**os.environ, **env})
+    head = subprocess.run(["git", "-C", str(outer), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
+    assert pipeline.git_commit() == head.stdout.strip()

@@ -250,7 +250,10 @@ def versions() -> dict[str, str]:
 def git_commit() -> str:
     """The commit of the git checkout pst runs from, `+dirty` when its tracked files have
     uncommitted changes; outside a checkout, the commit of the `git archive` it was exported
-    from (`<commit> (archive)`), else `unknown` (an installed wheel)."""
+    from (`<commit> (archive)`), else `unknown` (an installed wheel).
+
+    A checkout counts only if it tracks this file: a wheel installed under some other repository
+    (pyenv's own checkout holds its site-packages) must not report that repository's commit."""
     import subprocess
 
     from pst._archive_commit import COMMIT
@@ -263,6 +266,7 @@ def git_commit() -> str:
         ).stdout.strip()
 
     try:
+        git("ls-files", "--error-unmatch", Path(__file__).name)
         commit = git("rev-parse", "HEAD")
         dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
