@@ -451,3 +451,13 @@ def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp
     subprocess.run(["git", "-C", str(outer), "commit", "-q", "-m", "y"], check=True, env={**os.environ, **env})
     head = subprocess.run(["git", "-C", str(outer), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
     assert pipeline.git_commit() == head.stdout.strip()
+
+
+def test_the_screen_summary_shows_rewards_in_metres_to_three_significant_digits():
+    def split(mean, std):
+        return {"final_reward": {"mean": mean, "std": std}, "success": {"mean": 0.5, "std": 0.1}}
+
+    rows = [{"label": "P", "seeds": [0, 1, 2], "id": split(-0.0313, 0.003), "ood": split(-0.1404, 0.0061)}]
+    results = {"config": {"policy": "diffusion", "env": "aloha-pusht"}, "summary": rows}
+    screen = summary_screen(results, "run")
+    assert "-0.031 ± 0.003" in screen and "-0.140 ± 0.006" in screen

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 
-from pst.eval.report import episode_records, summary, write_report
+from pst.eval.report import episode_records, reward_digits, summary, write_report
 from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
@@ -660,12 +660,13 @@ def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
         f"{results['config']['policy']} on {results['config']['env']}: final reward, mean ± std over seeds",
         f"{'space':<{width}}{'seeds':>6}  {'ID':>18}  {'OOD':>18}  {'OOD success':>12}",
     ]
+    digits = reward_digits(rows)
     for r in rows:
         cells = []
         for split in ("id", "ood"):
             s = r[split]["final_reward"]
-            text = "n/a" if s["mean"] is None else f"{s['mean']:.2f}"
-            cells.append(text if s["std"] is None else f"{text} ± {s['std']:.2f}")
+            text = "n/a" if s["mean"] is None else f"{s['mean']:.{digits}f}"
+            cells.append(text if s["std"] is None else f"{text} ± {s['std']:.{digits}f}")
         succ = r["ood"]["success"]["mean"]
         lines.append(f"{r['label']:<{width}}{len(r['seeds']):>6}  {cells[0]:>18}  {cells[1]:>18}  {succ:>12.2f}")
     choice = results.get("lam_choice")

@@ -563,6 +563,14 @@ def _fmt(stat: dict[str, float | None], digits: int) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}" if std is not None else f"{mean:.{digits}f} (1 seed)"
 
 
+def reward_digits(rows: list[dict[str, Any]]) -> int:
+    """Decimals that show the summary's rewards to three significant digits of the largest
+    (PickPlace's are metres: -0.0604, not -0.06), at least 2."""
+    means = [row[split]["final_reward"]["mean"] for row in rows for split in ("id", "ood")]
+    scale = max([abs(m) for m in means if m is not None and m != 0], default=1.0)
+    return max(2, 2 - math.floor(math.log10(scale)))
+
+
 def summary_markdown(rows: list[dict[str, Any]]) -> str:
     """The summary as a Markdown table: per space, ID and OOD final reward, success, progress."""
     lines = [
@@ -570,13 +578,10 @@ def summary_markdown(rows: list[dict[str, Any]]) -> str:
         "| OOD progress |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    # Rewards to three significant digits of the largest (PickPlace's are metres: -0.0604, not -0.06).
-    means = [row[split]["final_reward"]["mean"] for row in rows for split in ("id", "ood")]
-    scale = max([abs(m) for m in means if m is not None and m != 0], default=1.0)
-    reward_digits = max(2, 2 - math.floor(math.log10(scale)))
+    digits_of = {"final_reward": reward_digits(rows), "success": 2, "progress": 2}
     for row in rows:
         cells = [row["label"], str(len(row["seeds"]))]
-        for metric, digits in (("final_reward", reward_digits), ("success", 2), ("progress", 2)):
+        for metric, digits in digits_of.items():
             cells += [_fmt(row["id"][metric], digits), _fmt(row["ood"][metric], digits)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
