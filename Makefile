@@ -7,7 +7,7 @@ BENCH_ARGS ?=
 BENCH_DATASET := data/rust-pusht-200-0.mcap
 
 .DEFAULT_GOAL := help
-.PHONY: help install develop test test-all test-rust test-python test-python-all lint bench bench-rust bench-python
+.PHONY: help install develop test test-all test-rust test-python test-python-all lint bench bench-rust bench-python lerobot-env test-lerobot
 
 help:  ## this list
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -29,6 +29,20 @@ test-python:  ## pytest without the slow tests (pytest.ini deselects them)
 
 test-python-all:  ## pytest with the slow tests
 	$(PYTHON) -m pytest -m "slow or not slow"
+
+# LeRobot needs Python >= 3.12 (pyenv's where there is one), so it lives in its own venv.
+LEROBOT_VENV ?= .venv-lerobot
+PYTHON312 ?= $(shell p=$$(pyenv prefix 3.12 2>/dev/null) && echo $$p/bin/python || echo python3.12)
+LEROBOT_PYTHON := $(LEROBOT_VENV)/bin/python
+
+# One pip call, so that one resolver sees LeRobot's pins and pst's together; pip skips what is
+# installed already (pst itself is rebuilt: cargo's cache in target/ makes that incremental).
+lerobot-env:  ## a Python 3.12 venv (LEROBOT_VENV) with lerobot 0.6.1, pst and its LeRobot plugin lerobot_env_pst
+	test -x $(LEROBOT_PYTHON) || $(PYTHON312) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_PYTHON) -m pip install --quiet "lerobot[training]==0.6.1" "pytest>=8" ./crates/pst-py -e ./integrations/lerobot_env_pst
+
+test-lerobot:  ## the tests against the real LeRobot (tests/lerobot), in LEROBOT_VENV (make lerobot-env builds it)
+	HF_HUB_OFFLINE=1 $(LEROBOT_PYTHON) -m pytest tests/lerobot
 
 # The cargo checks build in the dev profile (target/debug), the tests in release: neither
 # invalidates the other's artefacts, and clippy and rustdoc share the dependencies' metadata.
