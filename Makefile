@@ -39,7 +39,7 @@ LEROBOT_PYTHON := $(LEROBOT_VENV)/bin/python
 # installed already (pst itself is rebuilt: cargo's cache in target/ makes that incremental).
 lerobot-env:  ## a Python 3.12 venv (LEROBOT_VENV) with lerobot 0.6.1, pst and its LeRobot plugin lerobot_env_pst
 	test -x $(LEROBOT_PYTHON) || $(PYTHON312) -m venv $(LEROBOT_VENV)
-	$(LEROBOT_PYTHON) -m pip install --quiet "lerobot[training]==0.6.1" "pytest>=8" ./crates/pst-py -e ./integrations/lerobot_env_pst
+	$(LEROBOT_PYTHON) -m pip install --quiet "lerobot[training]==0.6.1" "pytest>=8" -e ./crates/pst-py -e ./integrations/lerobot_env_pst
 
 test-lerobot:  ## the tests against the real LeRobot (tests/lerobot), in LEROBOT_VENV (make lerobot-env builds it)
 	HF_HUB_OFFLINE=1 $(LEROBOT_PYTHON) -m pytest tests/lerobot
