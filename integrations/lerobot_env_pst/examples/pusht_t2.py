@@ -102,7 +102,9 @@ def make_initial_policy(task, episodes, lam: float, out: Path, state_names, env_
 
 def run(cmd: list[str]) -> None:
     print("+", " ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True, env={**os.environ, "HF_HUB_OFFLINE": "1"})
+    # One torch thread: for this small a model, on a 2-core machine shared with other work, a
+    # training step took 0.2-0.4 s on one thread and 2.4-11 s on two.
+    subprocess.run(cmd, check=True, env={"OMP_NUM_THREADS": "1", **os.environ, "HF_HUB_OFFLINE": "1"})
 
 
 def main(argv: list[str] | None = None) -> int:
