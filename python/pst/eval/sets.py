@@ -16,10 +16,6 @@ from pst.fileio import write_atomic
 from pst.tasks.base import Task
 
 
-EVAL_SEED = 1000
-"""The seed of the fixed evaluation starts unless a run names another."""
-
-
 @dataclass(frozen=True)
 class EvalSets:
     """The initial states one run evaluates on.
