@@ -1,5 +1,5 @@
 """aloha-pusht's scripted expert run as a policy on the default profile's evaluation starts (100 ID
-+ 450 OOD, the pipeline's eval seed 1000) and scored as a trained policy is: success and distances
++ 450 OOD, `EVAL_SEED`) and scored as a trained policy is: success and distances
 at the last of the 300 steps, the paper's real-world table (docs/ALOHA_PUSHT.md's expert row).
 
     python scripts/aloha_expert_eval.py
@@ -13,7 +13,7 @@ import numpy as np
 from pst.envs import aloha_pusht as E
 from pst.eval.report import episode_records, real_world_markdown
 from pst.eval.rollout import rollout
-from pst.eval.sets import make_eval_sets
+from pst.eval.sets import EVAL_SEED, make_eval_sets
 from pst.tasks import get_task
 
 
@@ -29,7 +29,7 @@ class ExpertPolicy:
 
 def main():
     task = get_task("aloha-pusht")
-    sets = make_eval_sets(task, 100, 450, 1000)
+    sets = make_eval_sets(task, 100, 450, EVAL_SEED)
     t0 = time.time()
     env = task.make_batch_env(sets.inits)
     try:

@@ -2,8 +2,9 @@
 """Learning curve of the Diffusion Policy on PushT: ID success against optimiser steps.
 
 Trains one DP through `pst.train.train` (the real loop) on the task's expert demonstrations
-and, every `--eval-every` epochs, rolls out the checkpoint's EMA policy on a fixed set of ID
-starts (seeded, the same for every variant). One JSON line per evaluation goes to `--log`;
+and, every `--eval-every` epochs, rolls out the checkpoint's EMA policy on a fixed set of
+validation starts (`--eval-id` ID and `--eval-ood` OOD, from `--starts-seed`, the same for every
+variant; never the evaluation starts, whose numbers are published). One JSON line per evaluation goes to `--log`;
 the variants of a study are separate invocations with their own `--tag`, and
 `--plot` draws every variant of a log into one figure.
 
@@ -25,7 +26,7 @@ import numpy as np
 
 def train_and_log(args: argparse.Namespace) -> None:
     import torch
-    from pst.eval.sets import make_eval_sets
+    from pst.eval.sets import make_validation_sets
     from pst.pipeline import evaluate_checkpoint
     from pst.tasks import get_task
     from pst.train import TrainConfig, paper_config, train
@@ -38,8 +39,9 @@ def train_and_log(args: argparse.Namespace) -> None:
         if demos_path.exists()
         else task.record_demos(args.demos, 0, demos_path)
     )
-    sets = make_eval_sets(task, args.eval_id, 1, seed=1000)
-    id_sets = replace(sets, ood=sets.ood[:0])
+    sets = make_validation_sets(task, args.eval_id, max(args.eval_ood, 1), args.starts_seed)
+    if args.eval_ood == 0:
+        sets = replace(sets, ood=sets.ood[:0])
     base = paper_config("diffusion", task).policy
     policy = replace(
         base,
@@ -75,15 +77,19 @@ def train_and_log(args: argparse.Namespace) -> None:
         if done % args.eval_every:
             return
         t0 = time.perf_counter()
-        res = evaluate_checkpoint(out / "last.pt", task, id_sets, "cpu", seed=1000)
+        res = evaluate_checkpoint(out / "last.pt", task, sets, "cpu", seed=args.starts_seed)
         rec = {
             "tag": args.tag,
             "space": args.space,
             "epoch": done,
             "steps": done * steps_per_epoch,
             "loss": loss,
-            "id_success": float(res.success.mean()),
-            "id_reward": float(res.final_reward.mean()),
+            "starts_seed": args.starts_seed,
+            **{
+                f"{split}_{key}": float(getattr(res, key)[sets.splits == split].mean())
+                for split in ("id", "ood")[: 1 + bool(args.eval_ood)]
+                for key in ("success", "final_reward")
+            },
             "eval_s": time.perf_counter() - t0,
             "wall_s": time.perf_counter() - t_start,
             "config": {
@@ -121,10 +127,16 @@ def plot(log: Path, out: Path) -> None:
     rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for tag in dict.fromkeys(r["tag"] for r in rows):
-        pts = np.array(sorted((r["steps"], r["id_success"], r["id_reward"]) for r in rows if r["tag"] == tag))
+        pts = np.array(
+            sorted(
+                (r["steps"], r["id_success"], r.get("id_final_reward", r.get("id_reward")))
+                for r in rows
+                if r["tag"] == tag
+            )
+        )
         for ax, column in zip(axes, (1, 2)):
             ax.plot(pts[:, 0], pts[:, column], marker="o", markersize=3, label=tag)
-    axes[0].set_ylabel("ID success (50 fixed starts)")
+    axes[0].set_ylabel("ID success (fixed starts)")
     axes[0].set_ylim(-0.02, 1.02)
     axes[1].set_ylabel("ID final reward (px)")
     for ax in axes:
@@ -138,6 +150,8 @@ def plot(log: Path, out: Path) -> None:
 
 
 def main() -> None:
+    from pst.eval.sets import VALIDATION_SEED, check_not_eval_seed
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--plot", type=Path, help="draw the curves of this log and exit")
     ap.add_argument("--out", type=Path, default=Path("dp-learning-curve.png"))
@@ -165,7 +179,14 @@ def main() -> None:
     ap.add_argument("--no-ema", action="store_true", help="evaluate the trained weights, not their EMA")
     ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--eval-every", type=int, default=10)
-    ap.add_argument("--eval-id", type=int, default=50)
+    ap.add_argument("--eval-id", type=int, default=50, help="ID validation starts")
+    ap.add_argument("--eval-ood", type=int, default=0, help="OOD validation starts (0: ID only)")
+    ap.add_argument(
+        "--starts-seed",
+        type=int,
+        default=VALIDATION_SEED,
+        help="seed of the validation starts (not the evaluation seed)",
+    )
     ap.add_argument("--demos", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2)
@@ -178,6 +199,10 @@ def main() -> None:
         return
     if not args.tag:
         ap.error("--tag is required when training")
+    try:
+        check_not_eval_seed(args.starts_seed, "--starts-seed")
+    except ValueError as e:
+        ap.error(str(e))
     args.log.parent.mkdir(parents=True, exist_ok=True)
     train_and_log(args)
 

@@ -1,6 +1,7 @@
 #!/usr/bin/env python
 """DDPM against DDIM on one trained Diffusion Policy: ID/OOD success and final reward, and the
-evaluation's wall time, for each sampler and step count, on the same fixed starts and seeds.
+evaluation's wall time, for each sampler and step count, on the same fixed validation starts and
+seeds (never the evaluation starts: this chooses the sampler the published runs use).
 
 The checkpoint's own DDPM noise schedule is kept; only the inference sampler and its number of
 steps change (a model trained with 100 DDPM steps can be sampled with DDIM at fewer steps).
@@ -13,35 +14,44 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
 from pathlib import Path
 
 
 def main() -> None:
+    from pst.eval.sets import VALIDATION_SEED, check_not_eval_seed
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("checkpoint", type=Path)
     ap.add_argument("--variants", default="ddpm:100,ddim:16,ddim:8", help="sampler:steps, comma-separated")
-    ap.add_argument("--n-id", type=int, default=100, help="ID starts (the first ones of the main job's set)")
-    ap.add_argument("--n-ood", type=int, default=100, help="OOD starts (the first ones of the main job's set)")
-    ap.add_argument("--eval-seed", type=int, default=1000)
+    ap.add_argument("--n-id", type=int, default=100, help="ID validation starts")
+    ap.add_argument("--n-ood", type=int, default=100, help="OOD validation starts")
+    ap.add_argument(
+        "--starts-seed",
+        type=int,
+        default=VALIDATION_SEED,
+        help="seed of the validation starts (not the evaluation seed)",
+    )
     ap.add_argument("--out", type=Path, default=None, help="write the table as JSON here")
     args = ap.parse_args()
+    try:
+        check_not_eval_seed(args.starts_seed, "--starts-seed")
+    except ValueError as e:
+        ap.error(str(e))
 
     import torch
     from pst.eval.rollout import rollout
-    from pst.eval.sets import make_eval_sets
+    from pst.eval.sets import make_validation_sets
     from pst.tasks import get_task
     from pst.train import Agent
 
     task = get_task("rust-pusht")
-    full = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, args.eval_seed)
-    sets = replace(full, id=full.id[: args.n_id], ood=full.ood[: args.n_ood])
+    sets = make_validation_sets(task, args.n_id, args.n_ood, args.starts_seed)
     splits = sets.splits
     rows = []
     for spec in args.variants.split(","):
         sampler, steps = spec.split(":")
         agent = Agent.from_checkpoint(
-            args.checkpoint, device="cpu", seed=args.eval_seed, num_inference_steps=int(steps), sampler=sampler
+            args.checkpoint, device="cpu", seed=args.starts_seed, num_inference_steps=int(steps), sampler=sampler
         )
         env = task.make_batch_env(sets.inits)
         t0 = time.perf_counter()
@@ -70,7 +80,7 @@ def main() -> None:
                     "checkpoint": str(args.checkpoint),
                     "n_id": args.n_id,
                     "n_ood": args.n_ood,
-                    "eval_seed": args.eval_seed,
+                    "starts_seed": args.starts_seed,
                     "rows": rows,
                 },
                 indent=1,

@@ -14,8 +14,10 @@ dataset they trained on), groups them by task, and for each task prints:
   keep the demonstrations' geometry (P, T1, and T2 at a λ that clips at most a share
   1 - q of the demonstrated steps of every name, the other half of the λ rule).
 
-Runs of one task must share the dataset and the evaluation starts (they are merged; a variant
-present in several runs is taken from the first). Nothing is trained here.
+Runs of one task must share the dataset and the starts (they are merged; a variant present in
+several runs is taken from the first), and those starts must be validation starts (`train.py
+--eval-seed 2000`, `pst.eval.sets.VALIDATION_SEED`): this checks a λ rule, and a rule is not
+checked on the starts whose numbers are published. Nothing is trained here.
 
     python scripts/validate_lambda.py runs/val-pusht runs/val-pickplace runs/val-assembly
     python scripts/validate_lambda.py runs/val-* --states initial --json validation.json
@@ -55,7 +57,7 @@ def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
     import numpy as np
     from pst.data.dataset import read_dataset
     from pst.eval.coverage import coverage
-    from pst.eval.sets import EvalSets
+    from pst.eval.sets import EvalSets, check_not_eval_seed
     from pst.tasks import get_task
     from pst.transforms.locality import DEFAULT_QUANTILE, choose_lam, episode_distances
     from scipy.stats import spearmanr
@@ -68,6 +70,9 @@ def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
                 f"runs: the {env} runs differ in {key} ({', '.join(sorted(found))}); merge only runs "
                 "of one dataset and one set of evaluation starts"
             )
+    sets_path = results[0]["_run"] / "eval_sets.npz"
+    sets = EvalSets.load(sets_path)
+    check_not_eval_seed(sets.seed, f"runs: {sets_path}")
     task = get_task(env)
     config = results[0]["config"]
     dataset = Path(results[0]["dataset"])
@@ -81,7 +86,6 @@ def validate_task(results: list[dict[str, Any]], states: str) -> dict[str, Any]:
             episodes = task.record_demos(config["demos"], config["demo_seed"], dataset)
     else:
         episodes = read_dataset(dataset).episodes
-    sets = EvalSets.load(results[0]["_run"] / "eval_sets.npz")
     dist = episode_distances(episodes, task.layout.entities, task.layout.targets)
     choices = [r["lam_choice"] for r in results if "lam_choice" in r]
     auto = choices[0]["lam"] if choices else choose_lam(dist).lam

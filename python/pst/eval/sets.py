@@ -1,6 +1,12 @@
 """Fixed evaluation sets: one set of ID and OOD initial states per run, shared by every
 problem space and every training seed, so that differences between spaces are never
-differences between the starts they were scored on."""
+differences between the starts they were scored on.
+
+Two kinds of starts, from the same samplers: the **evaluation** starts (`EVAL_SEED`), on which
+every published number is measured, and the **validation** starts (`VALIDATION_SEED`), on which
+recipes, samplers, epoch budgets and λ rules are chosen. A choice made on the evaluation starts
+would overstate what it reaches there, so the tuning tools call `make_validation_sets`, which
+refuses the evaluation seed."""
 
 from __future__ import annotations
 
@@ -14,6 +20,13 @@ import numpy as np
 
 from pst.fileio import write_atomic
 from pst.tasks.base import Task
+
+EVAL_SEED = 1000
+"""Seed of the evaluation starts: every committed run's and every published number's."""
+VALIDATION_SEED = 2000
+"""Seed of the validation starts: the only starts a recipe, sampler, epoch budget or λ rule is
+chosen on. Its sets share no start with `EVAL_SEED`'s (independent child seeds of the same
+samplers; tests/test_eval_sets.py checks every task)."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +89,23 @@ def make_eval_sets(task: Task, n_id: int, n_ood: int, seed: int) -> EvalSets:
     id_inits = np.asarray(task.sample_initial_states("id", n_id, id_seed), dtype=np.float64)
     ood_inits = np.asarray(task.sample_initial_states("ood", n_ood, ood_seed), dtype=np.float64)
     return EvalSets(task.name, seed, id_inits, ood_inits)
+
+
+def check_not_eval_seed(seed: int, name: str = "seed") -> int:
+    """`seed`, or ValueError naming `name` if it is the evaluation seed: tuning on the starts
+    whose numbers are published is tuning on the test set."""
+    if seed == EVAL_SEED:
+        raise ValueError(
+            f"{name}: {seed} is the evaluation seed (EVAL_SEED); choices are made on validation starts "
+            f"(VALIDATION_SEED = {VALIDATION_SEED}, or any other seed)"
+        )
+    return seed
+
+
+def make_validation_sets(task: Task, n_id: int, n_ood: int, seed: int = VALIDATION_SEED) -> EvalSets:
+    """`n_id` ID and `n_ood` OOD validation starts of `task` (`make_eval_sets` at `seed`, which
+    must not be `EVAL_SEED`)."""
+    return make_eval_sets(task, n_id, n_ood, check_not_eval_seed(seed))
 
 
 def load_or_make_eval_sets(path: str | os.PathLike, task: Task, n_id: int, n_ood: int, seed: int) -> EvalSets:
