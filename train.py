@@ -24,32 +24,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from pst.pipeline import RunConfig
-
-
-def _csv(kind):
-    def parse(text: str):
-        try:
-            return tuple(kind(x) for x in text.split(",") if x.strip())
-        except ValueError as e:
-            raise argparse.ArgumentTypeError(f"expected comma-separated {kind.__name__} values, got {text!r}") from e
-
-    return parse
-
-
-def _seeds(text: str) -> tuple[int, ...]:
-    values = _csv(int)(text)
-    if "," not in text and len(values) == 1:
-        if values[0] < 1:
-            raise argparse.ArgumentTypeError(f"expected a seed count >= 1 or a list, got {text!r}")
-        return tuple(range(values[0]))
-    return values
+    from pst.run.config import RunConfig
 
 
 def _resolved(env: str, field: Callable[[RunConfig], object]) -> str:
     """What `field` of a run on `env` resolves to in each profile and policy, e.g.
     `default: mlp 90, diffusion 120; paper: mlp 1200, diffusion 5010`."""
-    from pst.pipeline import POLICIES, PROFILES, make_run_config
+    from pst.run.config import POLICIES, PROFILES, make_run_config
 
     return "; ".join(
         f"{profile}: " + ", ".join(f"{policy} {field(make_run_config(env, policy, profile))}" for policy in POLICIES)
@@ -60,8 +41,8 @@ def _resolved(env: str, field: Callable[[RunConfig], object]) -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The options of `make_run_config`, their defaults and choices taken from it, its Literals
     and, for the sizes, what they resolve to on the default task."""
-    from pst.cli import lam_values, seed_value, space_names
-    from pst.pipeline import DEVICES, POLICIES, PROFILES, make_run_config
+    from pst.cli.args import lam_values, seed_value, seeds, space_names
+    from pst.run.config import DEVICES, POLICIES, PROFILES, make_run_config
     from pst.tasks import TASK_NAMES, get_task
 
     default = {name: p.default for name, p in inspect.signature(make_run_config).parameters.items()}
@@ -96,10 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--seeds",
-        type=_seeds,
+        type=seeds,
         default=None,
         metavar="N|S,S,...",
-        help="training seeds per space: a count N (seeds 0..N-1) or a list (default: the profile's; "
+        help="training seeds per space: a count N (seeds 0..N-1), a list, or ranges such as 0-7 (default: the profile's; "
         f"on {env}, {_resolved(env, lambda c: len(c.seeds))})",
     )
     p.add_argument(
@@ -178,14 +159,15 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser()
     args = parser.parse_args(argv)
-    from pst import pipeline
+    from pst.run import job
+    from pst.run.config import make_run_config
 
     if args.data is not None and any(a == "--env" or a.startswith("--env=") for a in argv):
         parser.error("--env: a --data run takes its task from the dataset")
     if args.data is not None and not args.data.is_file():
         parser.error(f"--data: {args.data} is not a file; give a pst dataset (.mcap)")
     try:
-        cfg = pipeline.make_run_config(
+        cfg = make_run_config(
             args.env,
             args.policy,
             args.profile,
@@ -205,15 +187,15 @@ def main(argv: list[str] | None = None) -> int:
         )
     except ValueError as e:
         parser.error(str(e))
-    from pst.cli import debug_requested, report_errors
+    from pst.cli.errors import debug_requested, report_errors
 
     out = args.out or Path("runs") / f"{cfg.env}-{args.policy}-{time.strftime('%Y%m%d-%H%M%S')}"
     command = shlex.join(["python", "train.py", *argv])
     print(f"run directory: {out}")
 
     def work() -> int:
-        results = pipeline.run(cfg, out, command=command)
-        print(pipeline.summary_screen(results, out))
+        results = job.run(cfg, out, command=command)
+        print(job.summary_screen(results, out))
         return 0
 
     # One line on stderr per mistake (exit 2) or failure (exit 1); --debug shows the traceback.

@@ -4,7 +4,7 @@ keep this machine busiest.
 A small real grid (rust-pusht, MLP, P and T1, two seeds: four trainings and evaluations) runs
 three times, each into a fresh directory:
 
-  baseline   each run's `pst.pipeline.run` called one after another in this process (the
+  baseline   each run's `pst.run.job.run` called one after another in this process (the
              demonstrations collected once, as the sweep does), `--threads` torch threads
   sweep 1x2  `run_sweep` with one worker process of `--threads` threads: the same work plus the
              sweep's scheduling, index, worker start and closing report
@@ -39,9 +39,10 @@ def main() -> None:
     args = p.parse_args()
 
     import torch
-    from pst import pipeline, sweep
+    from pst.cli.sweep import parse_spec
+    from pst.run import job, sweep
 
-    spec = sweep.parse_spec(
+    spec = parse_spec(
         {
             "env": "rust-pusht",
             "spaces": "P,T1",
@@ -70,7 +71,7 @@ def main() -> None:
         per_run = []
         for r, cfg in runs:
             t = time.perf_counter()
-            pipeline.run(cfg, root / "baseline" / r.name, log=quiet, progress=False, report=False)
+            job.run(cfg, root / "baseline" / r.name, log=quiet, progress=False, report=False)
             per_run.append(time.perf_counter() - t)
         baseline = time.perf_counter() - t0
         baseline_cpu = _cpu(resource.getrusage(resource.RUSAGE_SELF)) - _cpu(cpu0)
@@ -106,7 +107,7 @@ def main() -> None:
         import sys
 
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "import torch, pst.pipeline"], check=True)
+        subprocess.run([sys.executable, "-c", "import torch, pst.run.job"], check=True)
         start_s = time.perf_counter() - t
         per_run_s = (one - start_s - baseline) / len(runs)
         print(f"  sweep 1x{args.threads}  {one:7.1f} s  + report {report_s:.1f} s")

@@ -31,8 +31,8 @@ import torch
 from pst.data.episode import Episode
 from pst.data.windows import make_dataset
 from pst.device import autocast
-from pst.pipeline import make_run_config
 from pst.policies import make_policy
+from pst.run.config import make_run_config
 from pst.tasks import get_task
 from pst.train import TrainConfig, paper_config, resolve_device, train
 from pst.transforms.observation import Observation

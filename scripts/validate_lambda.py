@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--json", type=Path, default=None, help="also write the records as JSON")
     args = p.parse_args(argv)
-    from pst.cli import report_errors
+    from pst.cli.errors import report_errors
     from pst.fileio import write_json_atomic
 
     def work() -> int:

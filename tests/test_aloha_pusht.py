@@ -15,7 +15,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from pst.envs import aloha_pusht as E
 from pst.eval.report import EPISODE_KEYS
-from pst.pipeline import make_run_config
+from pst.run.config import make_run_config
 from pst.tasks import get_task
 from pst.tasks.spec import QUICK
 from pst.transforms.observation import Observation

@@ -9,11 +9,12 @@ import re
 
 import numpy as np
 import pytest
-from pst import pipeline
-from pst.cli import lam_values, main
+from pst.cli import main
+from pst.cli.args import lam_values
 from pst.data.dataset import Layout, write_dataset
 from pst.data.episode import Episode
-from pst.pipeline import make_run_config
+from pst.run import job
+from pst.run.config import make_run_config
 from pst.transforms.locality import DEFAULT_QUANTILE, choose_lam, ee_distances, episode_distances
 from pst.transforms.observation import Observation
 from test_pipeline import ReachTask, tiny_base, tiny_config
@@ -175,7 +176,7 @@ def test_run_config_keeps_auto_until_resolved(tmp_path):
 
 def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_recorded(tmp_path, monkeypatch):
     order, trained = [], []
-    real_resolve, real_sets, real_train = pipeline.resolve_lam, pipeline.load_or_make_eval_sets, pipeline.train_all
+    real_resolve, real_sets, real_train = job.resolve_lam, job.load_or_make_eval_sets, job.train_all
 
     def resolve(cfg, episodes, task):
         order.append("resolve")
@@ -193,13 +194,13 @@ def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_record
     task = ReachTask()
     episodes = task.collect_demos(tiny_config(tmp_path).demos, 0)
     auto = choose_lam(episode_distances(episodes, task.layout.entities, task.layout.targets)).lam
-    monkeypatch.setattr(pipeline, "resolve_lam", resolve)
-    monkeypatch.setattr(pipeline, "load_or_make_eval_sets", sets)
-    monkeypatch.setattr(pipeline, "train_all", train_all)
+    monkeypatch.setattr(job, "resolve_lam", resolve)
+    monkeypatch.setattr(job, "load_or_make_eval_sets", sets)
+    monkeypatch.setattr(job, "train_all", train_all)
 
     cfg = tiny_config(tmp_path, spaces=("T2",), seeds=(0,), lams=("auto", 5.0))
     out = tmp_path / "run"
-    results = pipeline.run(cfg, out, task=task, log=lambda *_: None)
+    results = job.run(cfg, out, task=task, log=lambda *_: None)
     assert order == ["resolve", "eval sets", "train"] and trained == [{f"T2-lam{auto:g}", "T2-lam5"}]
     assert results["lam_choice"]["lam"] == auto and results["lam_choice"]["task_lam"] == task.spec.default_lam
     assert list(results["config"]["lams"]) == [auto, 5.0] and results["config"]["auto_lam"] == auto
@@ -208,19 +209,19 @@ def test_lam_auto_resolves_from_the_demonstrations_before_training_and_is_record
     report = (out / "report.md").read_text()
     assert f"T2's λ = {auto:g} was chosen from the demonstrations alone (`--lam auto`)" in report
     assert f"The task's own λ (the paper's) is {task.spec.default_lam:g}" in report
-    assert f"T2's λ = {auto:g} from the demonstrations" in pipeline.summary_screen(results, out)
+    assert f"T2's λ = {auto:g} from the demonstrations" in job.summary_screen(results, out)
     # Resuming with the same command resolves to the same λ and is accepted; the resolved
     # numbers without `auto` are another configuration.
-    again = pipeline.run(cfg, out, task=task, log=lambda *_: None)
+    again = job.run(cfg, out, task=task, log=lambda *_: None)
     assert again["episodes"] == results["episodes"]
     with pytest.raises(ValueError, match="differs in auto_lam"):
-        pipeline.run(
+        job.run(
             tiny_config(tmp_path, spaces=("T2",), seeds=(0,), lams=(auto, 5.0)), out, task=task, log=lambda *_: None
         )
 
 
 def test_a_run_without_auto_records_no_choice(tmp_path):
     cfg = tiny_config(tmp_path, spaces=("T2",), seeds=(0,), lams=(ReachTask.spec.default_lam,))
-    results = pipeline.run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
+    results = job.run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
     assert "lam_choice" not in results and results["config"]["auto_lam"] is None
     assert "--lam auto" not in (tmp_path / "run" / "report.md").read_text()

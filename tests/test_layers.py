@@ -27,7 +27,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pst.policies",),
     ("pst.train",),
     ("pst.eval",),
-    ("pst.pipeline", "pst.sweep", "pst.cli", "pst.teleop", "pst.deploy", "pst.__main__"),
+    ("pst.run", "pst.teleop", "pst.deploy"),
+    ("pst.cli", "pst.__main__"),
 )
 _LEVEL = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 PACKAGE = Path(pst.__file__).parent

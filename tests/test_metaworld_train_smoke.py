@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from pst.eval.report import EPISODE_KEYS
-from pst.pipeline import make_run_config
+from pst.run.config import make_run_config
 from pst.tasks import get_task
 from pst.tasks.spec import QUICK
 

@@ -9,12 +9,13 @@ import os
 
 import numpy as np
 import pytest
-from pst import pipeline
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.eval.report import EPISODE_KEYS
-from pst.pipeline import make_run_config, run, summary_screen
 from pst.policies import MLPConfig
+from pst.run import job, provenance
+from pst.run.config import make_run_config
+from pst.run.job import run, summary_screen
 from pst.tasks import PaperRecipe, QuickProfile, SpaceTemplate, Task, TaskSpec, get_task
 from pst.tasks.spec import QUICK
 from pst.train import TrainConfig, paper_config
@@ -270,7 +271,7 @@ def test_rerun_resumes_and_skips_finished_work(tmp_path, monkeypatch):
         raise AssertionError("called on a finished run")
 
     monkeypatch.setattr("pst.train.train", fail)
-    monkeypatch.setattr(pipeline, "evaluate_checkpoint", fail)
+    monkeypatch.setattr(job, "evaluate_checkpoint", fail)
     again = run(cfg, out, task=ReachTask(), log=lambda *_: None)
     assert again["episodes"] == first["episodes"]
     monkeypatch.undo()
@@ -293,14 +294,14 @@ def test_a_run_directory_is_never_mixed_with_another_configuration(tmp_path):
 
 def test_cached_dataset_must_match(tmp_path):
     cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0,))
-    path = pipeline.dataset_path(cfg)
+    path = job.dataset_path(cfg)
     run(cfg, tmp_path / "a", task=ReachTask(), log=lambda *_: None)
     # Replace the cache with a dataset of another seed under the same name.
     other = dataclasses.replace(cfg, demo_seed=5)
-    pipeline.collect_or_load(other, ReachTask(), log=lambda *_: None)
-    pipeline.dataset_path(other).replace(path)
+    job.collect_or_load(other, ReachTask(), log=lambda *_: None)
+    job.dataset_path(other).replace(path)
     with pytest.raises(ValueError, match="seed"):
-        pipeline.collect_or_load(cfg, ReachTask(), log=lambda *_: None)
+        job.collect_or_load(cfg, ReachTask(), log=lambda *_: None)
 
 
 def test_diffusion_policy_runs_through_the_same_pipeline(tmp_path):
@@ -385,8 +386,8 @@ def test_demo_and_eval_seeds_choose_the_data_and_the_starts(tmp_path):
     first = run(base, tmp_path / "a", task=ReachTask(), log=lambda *_: None)
     second = run(other, tmp_path / "b", task=ReachTask(), log=lambda *_: None)
     # Each demonstration seed has its own cached dataset, with other episodes in it.
-    a, b = (ReachTask().load_demos(base.demos, c.demo_seed, pipeline.dataset_path(c)) for c in (base, other))
-    assert pipeline.dataset_path(other).name == f"toy-reach-{other.demos}-3.mcap"
+    a, b = (ReachTask().load_demos(base.demos, c.demo_seed, job.dataset_path(c)) for c in (base, other))
+    assert job.dataset_path(other).name == f"toy-reach-{other.demos}-3.mcap"
     assert not np.array_equal(a[0].init, b[0].init)
     # The evaluation starts come from the eval seed.
     assert (first["eval_sets"]["seed"], second["eval_sets"]["seed"]) == (1000, 7)
@@ -422,9 +423,9 @@ def test_a_run_from_a_git_archive_records_the_archived_commit(tmp_path, monkeypa
 
     monkeypatch.setattr(subprocess, "run", no_git)
     monkeypatch.setattr(pst._archive_commit, "COMMIT", namespace["COMMIT"])
-    assert pipeline.git_commit() == f"{head.stdout.strip()} (archive)"
+    assert provenance.git_commit() == f"{head.stdout.strip()} (archive)"
     monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
-    assert pipeline.git_commit() == "unknown"
+    assert provenance.git_commit() == "unknown"
 
 
 def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp_path, monkeypatch):
@@ -438,19 +439,19 @@ def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp
     outer = tmp_path / "prefix"
     installed = outer / "site-packages" / "pst"
     installed.mkdir(parents=True)
-    shutil.copy(pipeline.__file__, installed / "pipeline.py")
+    shutil.copy(provenance.__file__, installed / "provenance.py")
     (outer / "README").write_text("another project")
     env = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
     for args in (["init", "-q"], ["add", "README"], ["commit", "-q", "-m", "x"]):
         subprocess.run(["git", "-C", str(outer), *args], check=True, env={**os.environ, **env})
-    monkeypatch.setattr(pipeline, "__file__", str(installed / "pipeline.py"))
+    monkeypatch.setattr(provenance, "__file__", str(installed / "provenance.py"))
     monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
-    assert pipeline.git_commit() == "unknown"
+    assert provenance.git_commit() == "unknown"
     # The same file tracked by that repository is a checkout: its commit is recorded.
     subprocess.run(["git", "-C", str(outer), "add", "site-packages"], check=True)
     subprocess.run(["git", "-C", str(outer), "commit", "-q", "-m", "y"], check=True, env={**os.environ, **env})
     head = subprocess.run(["git", "-C", str(outer), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
-    assert pipeline.git_commit() == head.stdout.strip()
+    assert provenance.git_commit() == head.stdout.strip()
 
 
 def test_the_screen_summary_shows_rewards_in_metres_to_three_significant_digits():

@@ -145,11 +145,12 @@ def test_train_py_damaged_run_config_names_the_file_and_what_to_do(tmp_path, cap
 
 
 def test_train_py_damaged_dataset_cache_names_the_file_and_says_to_delete_it(tmp_path, capsys):
-    from pst import pipeline
+    from pst.run import job
+    from pst.run.config import make_run_config
 
     main_ = _train_py()
     data = tmp_path / "data"
-    cfg = pipeline.make_run_config(
+    cfg = make_run_config(
         "rust-pusht",
         "mlp",
         "default",
@@ -162,7 +163,7 @@ def test_train_py_damaged_dataset_cache_names_the_file_and_says_to_delete_it(tmp
         device="cpu",
         data_dir=str(data),
     )
-    cache = pipeline.dataset_path(cfg)
+    cache = job.dataset_path(cfg)
     cache.parent.mkdir(parents=True)
     cache.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 100)
     assert main_([*TINY_RUN, "--out", str(tmp_path / "run"), "--data-dir", str(data)]) == 2

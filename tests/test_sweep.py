@@ -12,11 +12,13 @@ import sys
 from pathlib import Path
 
 import pytest
-from pst import sweep
 from pst.cli import main
+from pst.cli.sweep import parse_spec, read_spec_file
 from pst.eval.report import load_experiments
 from pst.fileio import write_json_atomic
-from pst.sweep import parse_spec, run_sweep
+from pst.run import sweep
+from pst.run.index import sweep_status
+from pst.run.sweep import run_sweep
 from test_pipeline import ReachTask, tiny_base
 
 TOY = ("toy-reach", "toy-flaky", "toy-broken")
@@ -95,7 +97,7 @@ def test_spec_values_parse_from_flags_and_spec_files(tmp_path):
     assert parse_spec({"env": "rust-pusht", "seeds": "2,5-6"}).seeds == (2, 5, 6)
     path = tmp_path / "grid.toml"
     path.write_text('env = ["rust-pusht"]\npolicy = ["mlp", "diffusion"]\nseeds = [0, 4]\nepochs = 5\neval-ood = 7\n')
-    spec = parse_spec(sweep.read_spec_file(path))
+    spec = parse_spec(read_spec_file(path))
     assert (spec.policy, spec.seeds, spec.epochs, spec.eval_ood) == (("mlp", "diffusion"), (0, 4), 5, 7)
     for bad, match in (
         ({"env": "rust-pusht", "seed": "1"}, "seed: not a sweep key"),
@@ -196,10 +198,10 @@ def test_status_tells_running_interrupted_and_pending_runs(tmp_path):
     write_json_atomic(out / "runs" / "b" / "running.json", {"pid": os.getpid(), "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "c" / "running.json", {"pid": 2**22 + 12345, "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "d" / "error.json", {"error": "RuntimeError: x"})
-    states = sweep.sweep_status(out)
+    states = sweep_status(out)
     assert states == {"done": ["a"], "running": ["b"], "interrupted": ["c"], "failed": ["d"], "pending": ["e"]}
     with pytest.raises(ValueError, match="holds no sweep"):
-        sweep.sweep_status(tmp_path)
+        sweep_status(tmp_path)
 
 
 def test_pst_report_over_a_sweep(pool_sweep, tmp_path, capsys):

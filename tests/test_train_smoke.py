@@ -57,7 +57,7 @@ def _train_module():
 
 
 def test_train_py_defaults_and_help_are_the_configs():
-    from pst.pipeline import make_run_config
+    from pst.run.config import make_run_config
 
     parser = _train_module().build_parser()
     a = parser.parse_args([])

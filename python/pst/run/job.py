@@ -6,7 +6,7 @@ A run directory holds everything a run produces and is enough to resume it::
 
     run_config.json     the resolved configuration (a resumed run must match it)
     eval_sets.npz       the fixed evaluation starts
-    train/<tag>/seed<k>/ checkpoints of one training (tag: P, T1, T2 or T2-lam<λ>)
+    train/<tag>/seed<k>/ checkpoints of one training (tag: P, T1, T2 or T2-lam<λ>, `pst.run.config.tag`)
     eval/<tag>-seed<k>.json  per-episode records of one evaluation
     results.json, report.md, binned.png, heatmaps.png[, lambda_ablation.png]
 
@@ -18,11 +18,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal, get_args
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,248 +29,16 @@ from pst.eval.report import episode_records, reward_digits, summary, write_repor
 from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
-from pst.policies.config import config_from_dict
+from pst.run.config import RunConfig, resolve_auto
+from pst.run.provenance import versions
+from pst.run.schedule import TrainJob, train_all
 from pst.tasks.base import Task
-from pst.tasks.spec import QUICK
-from pst.train.config import PolicyType, TrainConfig, paper_config
 from pst.transforms.locality import AUTO_LAM
-from pst.transforms.problem_space import Kind
 
 if TYPE_CHECKING:
-    from pst.transforms.problem_space import ProblemSpace
+    from pst.data.episode import Episode
 
-Profile = Literal["default", "paper"]
-"""`default`: the quick profile (`QUICK`, or the task's own); `paper`: the paper's recipe."""
-Device = Literal["auto", "cpu", "cuda"]
-SPACES: tuple[Kind, ...] = get_args(Kind)
-POLICIES: tuple[PolicyType, ...] = get_args(PolicyType)
-PROFILES: tuple[Profile, ...] = get_args(Profile)
-DEVICES: tuple[Device, ...] = get_args(Device)
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Everything one run of the main job depends on; stored as run_config.json in the run directory.
-
-    Attributes:
-        env: the task (`pst.tasks.TASK_NAMES`).
-        policy: the policy class trained in every space.
-        profile: where the defaults of the other fields came from.
-        spaces: problem spaces to train and compare.
-        lams: T2's λ values (task units); several make a λ ablation. `auto` (`AUTO_LAM`) stands
-            for the λ of the demonstrations until `resolve_lam` replaces it.
-        seeds: training seeds, the same for every space.
-        train: the training configuration shared by every space and seed.
-        demos: expert demonstrations collected (seeded by `demo_seed`).
-        eval_id, eval_ood: sizes of the fixed evaluation sets (seeded by `eval_seed`).
-        n_ood_bins: equal-width OOD distance bins of the binned figure.
-        device: torch device for training and evaluation (`auto`: CUDA when available).
-        data_dir: where demonstration datasets are cached, shared across runs.
-        workers: trainings run at once on a CPU (one process each); 1 on CUDA.
-        auto_lam: the λ that `auto` resolved to; None when no λ was `auto`.
-        data: a pst dataset trained on in place of the task's expert demonstrations
-            (`train.py --data`), every episode of it; None: the demonstrations are collected.
-    """
-
-    env: str
-    policy: PolicyType
-    profile: Profile
-    spaces: tuple[Kind, ...]
-    lams: tuple[float | str, ...]
-    seeds: tuple[int, ...]
-    train: TrainConfig
-    demos: int
-    eval_id: int
-    eval_ood: int
-    demo_seed: int = 0
-    eval_seed: int = 1000
-    n_ood_bins: int = 5
-    device: Device = "auto"
-    data_dir: str = "data"
-    workers: int = 1
-    auto_lam: float | None = None
-    data: str | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["train"] = self.train.to_dict()
-        return d
-
-    def jobs(self) -> list[tuple[Kind, float | None, int]]:
-        """`(space, lam, seed)` of every training, λ None outside T2."""
-        if AUTO_LAM in self.lams:
-            raise ValueError("lams: 'auto' is not resolved yet; resolve_lam replaces it with the demonstrations' λ")
-        variants = [(s, lam) for s in self.spaces for lam in (self.lams if s == "T2" else (None,))]
-        return [(s, lam, seed) for s, lam in variants for seed in self.seeds]
-
-    def tag(self, space: Kind, lam: float | None) -> str:
-        """Directory name of a space: `T2-lam150` when the run ablates λ, else the space."""
-        return f"{space}-lam{lam:g}" if lam is not None and len(self.lams) > 1 else space
-
-
-def make_run_config(
-    env: str = "rust-pusht",
-    policy: PolicyType = "mlp",
-    profile: Profile = "default",
-    *,
-    spaces: tuple[str, ...] = SPACES,
-    lams: tuple[float | str, ...] | None = None,
-    seeds: tuple[int, ...] | None = None,
-    epochs: int | None = None,
-    demos: int | None = None,
-    eval_id: int | None = None,
-    eval_ood: int | None = None,
-    demo_seed: int = 0,
-    eval_seed: int = 1000,
-    device: Device = "auto",
-    data_dir: str = "data",
-    workers: int | None = None,
-    task: Task | None = None,
-    base: TrainConfig | None = None,
-    data: str | None = None,
-) -> RunConfig:
-    """Resolve a run from a profile and explicit overrides (None: the profile's value).
-
-    `base` is the training configuration the profile starts from: by default the paper's for
-    `policy` on the task (`pst.train.paper_config`); `task` defaults to `pst.tasks.get_task(env)`.
-    The `paper` profile takes the seeds and sizes of the task's paper recipe and spec; `default`
-    the task's own quick profile of `policy` (`TaskSpec.quick`), else the policy's (`QUICK`).
-    `demo_seed` seeds the collected demonstrations, `eval_seed` the fixed evaluation starts
-    (and, plus the training seed, the policy's sampling noise at evaluation).
-
-    `data` trains on that dataset: its task (`pst.tasks.recorded.dataset_task`) replaces `env`
-    and `task`, and every episode of it is a demonstration. A dataset of a task pst does not
-    simulate (a `RecordedTask`) takes the policy config's defaults and the default profile; the
-    paper has no recipe for it.
-    """
-    from pst.tasks import get_task
-    from pst.tasks.recorded import RecordedTask, dataset_task
-
-    n_data = None
-    if data is not None:
-        if demos is not None:
-            raise ValueError("demos: a --data run trains on every episode of its dataset")
-        task, dataset = dataset_task(data)
-        env, n_data = task.name, len(dataset.episodes)
-
-    if policy not in POLICIES:
-        raise ValueError(f"policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
-    if profile not in PROFILES:
-        raise ValueError(f"profile: expected one of {', '.join(PROFILES)}, got {profile!r}")
-    if device not in DEVICES:
-        raise ValueError(f"device: expected one of {', '.join(DEVICES)}, got {device!r}")
-    bad = [s for s in spaces if s not in SPACES]
-    if bad or not spaces or len(set(spaces)) != len(spaces):
-        raise ValueError(f"spaces: expected distinct names from {', '.join(SPACES)}, got {', '.join(spaces) or 'none'}")
-    task = task if task is not None else get_task(env)
-    if task.name != env:
-        raise ValueError(f"task: named {task.name!r}, but env is {env!r}")
-    spec = task.spec
-    if not lams:
-        # The default profile chooses T2's λ from the demonstrations (`choose_lam`); the paper's
-        # profile keeps the paper's λ, the task's own.
-        lams = (AUTO_LAM,) if profile == "default" and "T2" in spaces else (spec.default_lam,)
-    lams = tuple(x if x == AUTO_LAM else float(x) for x in lams)
-    if len(set(lams)) != len(lams):
-        raise ValueError(f"lam: expected distinct values, got {lams}")
-    if len(lams) > 1 and "T2" not in spaces:
-        raise ValueError("lam: several λ values only make sense with T2 in --spaces")
-
-    if base is None and isinstance(task, RecordedTask):
-        if profile == "paper":
-            raise ValueError(f"profile: the paper has no recipe for {task.name!r} (a recorded dataset); use 'default'")
-        # The profile below sets the epochs and batch size; the network is the policy config's default.
-        base = TrainConfig(policy=config_from_dict({"type": policy}), epochs=1, batch_size=1)
-    train = base if base is not None else paper_config(policy, task)
-    if train.policy.type != policy:
-        raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
-    # T2 with each λ, built now: the problem space's own check of λ, before any work is done.
-    for lam in lams:
-        if lam != AUTO_LAM:
-            task.problem_space("T2", lam, train.policy.history, train.policy.chunk)
-    n_eval_id, n_eval_ood = spec.n_eval_id, spec.n_eval_ood
-    n_workers = 1
-    if profile == "paper":
-        n_seeds, n_demos = spec.paper[policy].seeds, spec.n_demos
-    else:
-        quick = spec.quick.get(policy, QUICK[policy])
-        train = dataclasses.replace(
-            train,
-            epochs=quick.epochs,
-            batch_size=quick.batch_size,
-            precision=quick.precision,
-            checkpoint_every=quick.checkpoint_every or train.checkpoint_every,
-            policy=dataclasses.replace(train.policy, **quick.policy),
-        )
-        n_seeds, n_demos, n_workers = quick.seeds, quick.demos or spec.n_demos, quick.workers
-        n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
-    if epochs is not None:
-        train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
-    seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(n_seeds))
-    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-        raise ValueError(f"seeds: expected distinct non-negative seeds, got {seeds}")
-    for name, value in (("demo_seed", demo_seed), ("eval_seed", eval_seed)):
-        if value < 0:
-            raise ValueError(f"{name}: expected a non-negative integer, got {value}")
-    if data is not None and demo_seed != 0:
-        raise ValueError("demo_seed: a --data run trains on its dataset; no demonstrations are collected")
-    cfg = RunConfig(
-        env=env,
-        policy=policy,
-        profile=profile,
-        spaces=tuple(spaces),  # type: ignore[arg-type]
-        lams=lams,
-        seeds=seeds,
-        train=train,
-        demos=n_data if n_data is not None else demos if demos is not None else n_demos,
-        eval_id=eval_id if eval_id is not None else n_eval_id,
-        eval_ood=eval_ood if eval_ood is not None else n_eval_ood,
-        demo_seed=demo_seed,
-        eval_seed=eval_seed,
-        device=device,
-        data_dir=data_dir,
-        workers=workers if workers is not None else n_workers,
-        data=data,
-    )
-    for name in ("demos", "eval_id", "eval_ood", "workers"):
-        if getattr(cfg, name) < 1:
-            raise ValueError(f"{name}: expected >= 1, got {getattr(cfg, name)}")
-    return cfg
-
-
-def versions() -> dict[str, str]:
-    """Versions of pst, torch, numpy and Python, the platform and pst's git commit, as recorded
-    in results.json."""
-    from pst.train.checkpoint import versions as train_versions
-
-    return {**train_versions(), "platform": platform.platform(), "git": git_commit()}
-
-
-def git_commit() -> str:
-    """The commit of the git checkout pst runs from, `+dirty` when its tracked files have
-    uncommitted changes; outside a checkout, the commit of the `git archive` it was exported
-    from (`<commit> (archive)`), else `unknown` (an installed wheel).
-
-    A checkout counts only if it tracks this file: a wheel installed under some other repository
-    (pyenv's own checkout holds its site-packages) must not report that repository's commit."""
-    import subprocess
-
-    from pst._archive_commit import COMMIT
-
-    here = Path(__file__).parent
-
-    def git(*args: str) -> str:
-        return subprocess.run(
-            ["git", "-C", str(here), *args], capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-
-    try:
-        git("ls-files", "--error-unmatch", Path(__file__).name)
-        commit = git("rev-parse", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown" if COMMIT.startswith("$") else f"{COMMIT} (archive)"
-    return commit + ("+dirty" if dirty else "")
+Log = Callable[[str], object]
 
 
 def dataset_path(cfg: RunConfig) -> Path:
@@ -281,7 +48,7 @@ def dataset_path(cfg: RunConfig) -> Path:
     return Path(cfg.data_dir) / f"{cfg.env}-{cfg.demos}-{cfg.demo_seed}.mcap"
 
 
-def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
+def collect_or_load(cfg: RunConfig, task: Task, log: Log = print) -> list[Episode]:
     """The run's expert demonstrations: read from the cache if there, else collected and cached.
 
     A cached file must come from the same task, count, seed and task parameters; anything else
@@ -309,7 +76,7 @@ def collect_or_load(cfg: RunConfig, task: Task, log=print) -> list:
     return task.record_demos(cfg.demos, cfg.demo_seed, path)
 
 
-def resolve_lam(cfg: RunConfig, episodes: list, task: Task) -> tuple[RunConfig, dict[str, Any] | None]:
+def resolve_lam(cfg: RunConfig, episodes: Sequence[Episode], task: Task) -> tuple[RunConfig, dict[str, Any] | None]:
     """`cfg` with `auto` in its λ values replaced by `choose_lam` of the run's demonstrations
     `episodes`, and the record of that choice for results.json (the statistic, the share of
     demonstrated steps each name has clipped at the chosen λ and at the task's own λ); `cfg`
@@ -320,7 +87,7 @@ def resolve_lam(cfg: RunConfig, episodes: list, task: Task) -> tuple[RunConfig, 
 
     dist = episode_distances(episodes, task.layout.entities, task.layout.targets)
     choice = choose_lam(dist)
-    lams = tuple(dict.fromkeys(choice.lam if x == AUTO_LAM else x for x in cfg.lams))
+    lams = resolve_auto(cfg.lams, choice.lam)
     record = {
         **choice.to_dict(),
         "task_lam": task.spec.default_lam,
@@ -366,138 +133,13 @@ def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: st
         env.close()
 
 
-@dataclass(frozen=True)
-class TrainJob:
-    """One training of the run: its directory tag, seed, problem space and run directory."""
-
-    tag: str
-    seed: int
-    space: ProblemSpace
-    out_dir: Path
-
-
-_progress_queue = None
-
-
-def _init_worker(queue, threads: int) -> None:
-    global _progress_queue
-    import torch
-
-    _progress_queue = queue
-    torch.set_num_threads(threads)
-
-
-def _train_in_worker(train_cfg: TrainConfig, episodes: list, job: TrainJob, device: str) -> Path:
-    from pst.train import train
-
-    def report(done: int, loss: float) -> None:
-        _progress_queue.put((job.tag, job.seed, done))
-
-    return train(
-        train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=False, on_epoch_end=report
-    ).checkpoint
-
-
-def _finished(out_dir: Path) -> bool:
-    """Whether the training in `out_dir` ran to its end (its run.json says so)."""
-    from pst.train import RUN_JSON_NAME
-
-    try:
-        return json.loads((out_dir / RUN_JSON_NAME).read_text()).get("status") == "finished"
-    except (OSError, ValueError):
-        return False
-
-
-def worker_threads(workers: int) -> int:
-    """Torch threads of each of `workers` trainings run at once: the cores shared out, at least 1."""
-    import os
-
-    return max(1, (os.cpu_count() or 1) // workers)
-
-
-def train_all(
-    train_cfg: TrainConfig,
-    episodes: list,
-    jobs: list[TrainJob],
-    *,
-    device: str,
-    workers: int,
-    log=print,
-    progress: bool = True,
-) -> dict[tuple[str, int], Path]:
-    """Run (or resume) every training; `(tag, seed)` to its final checkpoint.
-
-    With `workers` > 1, that many trainings run at once, each in a process of its own with
-    `worker_threads(workers)` torch threads, and one bar counts the epochs of all of them
-    (`progress`: the bars are shown). Each
-    training is seeded on its own, so the results do not depend on the order or the overlap
-    (only on the thread count, through floating-point summation order).
-    """
-    from tqdm.auto import tqdm
-
-    from pst.train import train
-
-    checkpoints: dict[tuple[str, int], Path] = {}
-    if workers <= 1 or len(jobs) <= 1:
-        for job in tqdm(jobs, desc="train", unit="policy", dynamic_ncols=True, disable=not progress):
-            log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed}")
-            # An interrupted training resumes from its last checkpoint; a finished one returns at once.
-            result = train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=progress)
-            checkpoints[(job.tag, job.seed)] = result.checkpoint
-        return checkpoints
-
-    import multiprocessing
-    import queue as queue_module
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    # spawn: a forked child would inherit torch's OpenMP thread pool in an undefined state.
-    ctx = multiprocessing.get_context("spawn")
-    epochs_done = ctx.Queue()
-    threads = worker_threads(workers)
-    # A training finished before this call reports no epochs; count it as done from the start.
-    seen = {(job.tag, job.seed): train_cfg.epochs if _finished(job.out_dir) else 0 for job in jobs}
-    log(f"train: {len(jobs)} {train_cfg.policy.type} trainings, {workers} at once ({threads} torch thread(s) each)")
-    bar = tqdm(
-        total=len(jobs) * train_cfg.epochs,
-        initial=sum(seen.values()),
-        desc=f"train x{workers}",
-        unit="epoch",
-        dynamic_ncols=True,
-        disable=not progress,
-    )
-
-    def drain() -> None:
-        while True:
-            try:
-                tag, seed, done = epochs_done.get_nowait()
-            except queue_module.Empty:
-                return
-            bar.update(done - seen[(tag, seed)])
-            seen[(tag, seed)] = done
-
-    with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_init_worker, initargs=(epochs_done, threads)
-    ) as pool:
-        pending = {pool.submit(_train_in_worker, train_cfg, list(episodes), job, device): job for job in jobs}
-        while pending:
-            finished, _ = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
-            drain()
-            for future in finished:
-                job = pending.pop(future)
-                checkpoints[(job.tag, job.seed)] = future.result()
-                log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed} finished")
-    drain()
-    bar.close()
-    return checkpoints
-
-
 def run(
     cfg: RunConfig,
     out: str | Path,
     *,
     task: Task | None = None,
     command: str = "",
-    log=print,
+    log: Log = print,
     progress: bool = True,
     report: bool = True,
 ) -> dict[str, Any]:

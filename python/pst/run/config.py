@@ -1,0 +1,239 @@
+"""A run's configuration: `RunConfig`, resolved from a profile and explicit overrides by
+`make_run_config`; the (space, λ) variants it trains and the one rule naming their directories.
+
+A variant's directory is its space, with T2's λ in the name where a collection of runs ablates
+λ (`tag`): `T2-lam150` in a run with several λ, and always in a sweep, whose grid can grow by
+more λ into the same directory (`T2-lamauto`: T2 at the λ of its demonstrations). Run
+directories made before this module keep these names, so they resume and re-report as they are.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal, get_args
+
+from pst.eval.sets import EVAL_SEED
+from pst.policies.config import config_from_dict
+from pst.tasks.spec import QUICK
+from pst.train.config import PolicyType, TrainConfig, paper_config
+from pst.transforms.locality import AUTO_LAM
+from pst.transforms.problem_space import Kind
+
+if TYPE_CHECKING:
+    from pst.tasks.base import Task
+
+Profile = Literal["default", "paper"]
+"""`default`: the quick profile (`QUICK`, or the task's own); `paper`: the paper's recipe."""
+Device = Literal["auto", "cpu", "cuda"]
+SPACES: tuple[Kind, ...] = get_args(Kind)
+POLICIES: tuple[PolicyType, ...] = get_args(PolicyType)
+PROFILES: tuple[Profile, ...] = get_args(Profile)
+DEVICES: tuple[Device, ...] = get_args(Device)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Everything one run of the main job depends on; stored as run_config.json in the run directory.
+
+    Attributes:
+        env: the task (`pst.tasks.TASK_NAMES`).
+        policy: the policy class trained in every space.
+        profile: where the defaults of the other fields came from.
+        spaces: problem spaces to train and compare.
+        lams: T2's λ values (task units); several make a λ ablation. `auto` (`AUTO_LAM`) stands
+            for the λ of the demonstrations until `resolve_lam` replaces it.
+        seeds: training seeds, the same for every space.
+        train: the training configuration shared by every space and seed.
+        demos: expert demonstrations collected (seeded by `demo_seed`).
+        eval_id, eval_ood: sizes of the fixed evaluation sets (seeded by `eval_seed`).
+        n_ood_bins: equal-width OOD distance bins of the binned figure.
+        device: torch device for training and evaluation (`auto`: CUDA when available).
+        data_dir: where demonstration datasets are cached, shared across runs.
+        workers: trainings run at once on a CPU (one process each); 1 on CUDA.
+        auto_lam: the λ that `auto` resolved to; None when no λ was `auto`.
+        data: a pst dataset trained on in place of the task's expert demonstrations
+            (`train.py --data`), every episode of it; None: the demonstrations are collected.
+    """
+
+    env: str
+    policy: PolicyType
+    profile: Profile
+    spaces: tuple[Kind, ...]
+    lams: tuple[float | str, ...]
+    seeds: tuple[int, ...]
+    train: TrainConfig
+    demos: int
+    eval_id: int
+    eval_ood: int
+    demo_seed: int = 0
+    eval_seed: int = EVAL_SEED
+    n_ood_bins: int = 5
+    device: Device = "auto"
+    data_dir: str = "data"
+    workers: int = 1
+    auto_lam: float | None = None
+    data: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["train"] = self.train.to_dict()
+        return d
+
+    def jobs(self) -> list[tuple[Kind, float | None, int]]:
+        """`(space, lam, seed)` of every training, λ None outside T2."""
+        if AUTO_LAM in self.lams:
+            raise ValueError("lams: 'auto' is not resolved yet; resolve_lam replaces it with the demonstrations' λ")
+        return [(s, lam, seed) for s, lam in variants(self.spaces, self.lams) for seed in self.seeds]
+
+    def tag(self, space: Kind, lam: float | None) -> str:
+        """Directory name of a variant of this run: `T2-lam150` when the run ablates λ, else the space."""
+        return tag(space, lam, name_lam=len(self.lams) > 1)
+
+
+def variants(spaces: tuple[Kind, ...], lams: tuple[float | str, ...]) -> list[tuple[Kind, float | str | None]]:
+    """The `(space, lam)` pairs of `spaces`, T2 once per λ of `lams`, λ None outside T2."""
+    return [(s, lam) for s in spaces for lam in (lams if s == "T2" else (None,))]
+
+
+def resolve_auto(lams: tuple[float | str, ...], auto: float) -> tuple[float, ...]:
+    """`lams` with `auto` (`AUTO_LAM`) replaced by the demonstrations' λ `auto`, each λ once, in order."""
+    return tuple(dict.fromkeys(auto if x == AUTO_LAM else float(x) for x in lams))
+
+
+def tag(space: Kind, lam: float | str | None, *, name_lam: bool) -> str:
+    """A variant's directory name: `space`, or with `name_lam` T2's λ too (`T2-lam150`,
+    `T2-lamauto`). `name_lam` where λ tells runs of one collection apart (module docstring)."""
+    if lam is None or not name_lam:
+        return space
+    return f"{space}-lam{lam if lam == AUTO_LAM else format(lam, 'g')}"
+
+
+def make_run_config(
+    env: str = "rust-pusht",
+    policy: PolicyType = "mlp",
+    profile: Profile = "default",
+    *,
+    spaces: tuple[str, ...] = SPACES,
+    lams: tuple[float | str, ...] | None = None,
+    seeds: tuple[int, ...] | None = None,
+    epochs: int | None = None,
+    demos: int | None = None,
+    eval_id: int | None = None,
+    eval_ood: int | None = None,
+    demo_seed: int = 0,
+    eval_seed: int = EVAL_SEED,
+    device: Device = "auto",
+    data_dir: str = "data",
+    workers: int | None = None,
+    task: Task | None = None,
+    base: TrainConfig | None = None,
+    data: str | None = None,
+) -> RunConfig:
+    """Resolve a run from a profile and explicit overrides (None: the profile's value).
+
+    `base` is the training configuration the profile starts from: by default the paper's for
+    `policy` on the task (`pst.train.paper_config`); `task` defaults to `pst.tasks.get_task(env)`.
+    The `paper` profile takes the seeds and sizes of the task's paper recipe and spec; `default`
+    the task's own quick profile of `policy` (`TaskSpec.quick`), else the policy's (`QUICK`).
+    `demo_seed` seeds the collected demonstrations, `eval_seed` the fixed evaluation starts
+    (and, plus the training seed, the policy's sampling noise at evaluation).
+
+    `data` trains on that dataset: its task (`pst.tasks.recorded.dataset_task`) replaces `env`
+    and `task`, and every episode of it is a demonstration. A dataset of a task pst does not
+    simulate (a `RecordedTask`) takes the policy config's defaults and the default profile; the
+    paper has no recipe for it.
+    """
+    from pst.tasks import get_task
+    from pst.tasks.recorded import RecordedTask, dataset_task
+
+    n_data = None
+    if data is not None:
+        if demos is not None:
+            raise ValueError("demos: a --data run trains on every episode of its dataset")
+        task, dataset = dataset_task(data)
+        env, n_data = task.name, len(dataset.episodes)
+
+    if policy not in POLICIES:
+        raise ValueError(f"policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
+    if profile not in PROFILES:
+        raise ValueError(f"profile: expected one of {', '.join(PROFILES)}, got {profile!r}")
+    if device not in DEVICES:
+        raise ValueError(f"device: expected one of {', '.join(DEVICES)}, got {device!r}")
+    bad = [s for s in spaces if s not in SPACES]
+    if bad or not spaces or len(set(spaces)) != len(spaces):
+        raise ValueError(f"spaces: expected distinct names from {', '.join(SPACES)}, got {', '.join(spaces) or 'none'}")
+    task = task if task is not None else get_task(env)
+    if task.name != env:
+        raise ValueError(f"task: named {task.name!r}, but env is {env!r}")
+    spec = task.spec
+    if not lams:
+        # The default profile chooses T2's λ from the demonstrations (`choose_lam`); the paper's
+        # profile keeps the paper's λ, the task's own.
+        lams = (AUTO_LAM,) if profile == "default" and "T2" in spaces else (spec.default_lam,)
+    lams = tuple(x if x == AUTO_LAM else float(x) for x in lams)
+    if len(set(lams)) != len(lams):
+        raise ValueError(f"lam: expected distinct values, got {lams}")
+    if len(lams) > 1 and "T2" not in spaces:
+        raise ValueError("lam: several λ values only make sense with T2 in --spaces")
+
+    if base is None and isinstance(task, RecordedTask):
+        if profile == "paper":
+            raise ValueError(f"profile: the paper has no recipe for {task.name!r} (a recorded dataset); use 'default'")
+        # The profile below sets the epochs and batch size; the network is the policy config's default.
+        base = TrainConfig(policy=config_from_dict({"type": policy}), epochs=1, batch_size=1)
+    train = base if base is not None else paper_config(policy, task)
+    if train.policy.type != policy:
+        raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
+    # T2 with each λ, built now: the problem space's own check of λ, before any work is done.
+    for lam in lams:
+        if lam != AUTO_LAM:
+            task.problem_space("T2", lam, train.policy.history, train.policy.chunk)
+    n_eval_id, n_eval_ood = spec.n_eval_id, spec.n_eval_ood
+    n_workers = 1
+    if profile == "paper":
+        n_seeds, n_demos = spec.paper[policy].seeds, spec.n_demos
+    else:
+        quick = spec.quick.get(policy, QUICK[policy])
+        train = dataclasses.replace(
+            train,
+            epochs=quick.epochs,
+            batch_size=quick.batch_size,
+            precision=quick.precision,
+            checkpoint_every=quick.checkpoint_every or train.checkpoint_every,
+            policy=dataclasses.replace(train.policy, **quick.policy),
+        )
+        n_seeds, n_demos, n_workers = quick.seeds, quick.demos or spec.n_demos, quick.workers
+        n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
+    if epochs is not None:
+        train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
+    seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(n_seeds))
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"seeds: expected distinct non-negative seeds, got {seeds}")
+    for name, value in (("demo_seed", demo_seed), ("eval_seed", eval_seed)):
+        if value < 0:
+            raise ValueError(f"{name}: expected a non-negative integer, got {value}")
+    if data is not None and demo_seed != 0:
+        raise ValueError("demo_seed: a --data run trains on its dataset; no demonstrations are collected")
+    cfg = RunConfig(
+        env=env,
+        policy=policy,
+        profile=profile,
+        spaces=tuple(spaces),  # type: ignore[arg-type]
+        lams=lams,
+        seeds=seeds,
+        train=train,
+        demos=n_data if n_data is not None else demos if demos is not None else n_demos,
+        eval_id=eval_id if eval_id is not None else n_eval_id,
+        eval_ood=eval_ood if eval_ood is not None else n_eval_ood,
+        demo_seed=demo_seed,
+        eval_seed=eval_seed,
+        device=device,
+        data_dir=data_dir,
+        workers=workers if workers is not None else n_workers,
+        data=data,
+    )
+    for name in ("demos", "eval_id", "eval_ood", "workers"):
+        if getattr(cfg, name) < 1:
+            raise ValueError(f"{name}: expected >= 1, got {getattr(cfg, name)}")
+    return cfg

@@ -1,0 +1,41 @@
+"""What a run records about the code that made it: package versions, the platform and pst's
+git commit."""
+
+from __future__ import annotations
+
+import platform
+import subprocess
+from pathlib import Path
+
+
+def versions() -> dict[str, str]:
+    """Versions of pst, torch, numpy and Python, the platform and pst's git commit, as recorded
+    in results.json."""
+    from pst.train.checkpoint import versions as train_versions
+
+    return {**train_versions(), "platform": platform.platform(), "git": git_commit()}
+
+
+def git_commit() -> str:
+    """The commit of the git checkout pst runs from, `+dirty` when its tracked files have
+    uncommitted changes; outside a checkout, the commit of the `git archive` it was exported
+    from (`<commit> (archive)`), else `unknown` (an installed wheel).
+
+    A checkout counts only if it tracks this file: a wheel installed under some other repository
+    (pyenv's own checkout holds its site-packages) must not report that repository's commit."""
+    from pst._archive_commit import COMMIT
+
+    here = Path(__file__).parent
+
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", "-C", str(here), *args], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+
+    try:
+        git("ls-files", "--error-unmatch", Path(__file__).name)
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown" if COMMIT.startswith("$") else f"{COMMIT} (archive)"
+    return commit + ("+dirty" if dirty else "")

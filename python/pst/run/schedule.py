@@ -1,0 +1,119 @@
+"""The trainings of a run: one after another in this process, or several at once on the process
+pool (`pst.run.pool`), with one progress bar over all of them."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pst.data.episode import Episode
+    from pst.train.config import TrainConfig
+    from pst.transforms.problem_space import ProblemSpace
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    """One training of the run: its directory tag, seed, problem space and run directory."""
+
+    tag: str
+    seed: int
+    space: ProblemSpace
+    out_dir: Path
+
+
+def worker_threads(workers: int) -> int:
+    """Torch threads of each of `workers` trainings run at once: the cores shared out, at least 1."""
+    return max(1, (os.cpu_count() or 1) // workers)
+
+
+def _train_in_worker(train_cfg: TrainConfig, episodes: list[Episode], job: TrainJob, device: str) -> Path:
+    from pst.run.pool import send
+    from pst.train import train
+
+    def report(done: int, loss: float) -> None:
+        send((job.tag, job.seed, done))
+
+    return train(
+        train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=False, on_epoch_end=report
+    ).checkpoint
+
+
+def _finished(out_dir: Path) -> bool:
+    """Whether the training in `out_dir` ran to its end (its run.json says so)."""
+    from pst.train import RUN_JSON_NAME
+
+    try:
+        return json.loads((out_dir / RUN_JSON_NAME).read_text()).get("status") == "finished"
+    except (OSError, ValueError):
+        return False
+
+
+def train_all(
+    train_cfg: TrainConfig,
+    episodes: list[Episode],
+    jobs: list[TrainJob],
+    *,
+    device: str,
+    workers: int,
+    log: Callable[[str], object] = print,
+    progress: bool = True,
+) -> dict[tuple[str, int], Path]:
+    """Run (or resume) every training; `(tag, seed)` to its final checkpoint.
+
+    With `workers` > 1, that many trainings run at once, each in a process of its own with
+    `worker_threads(workers)` torch threads, and one bar counts the epochs of all of them
+    (`progress`: the bars are shown). Each
+    training is seeded on its own, so the results do not depend on the order or the overlap
+    (only on the thread count, through floating-point summation order).
+    """
+    from tqdm.auto import tqdm
+
+    from pst.run.pool import ProcessPool
+    from pst.train import train
+
+    checkpoints: dict[tuple[str, int], Path] = {}
+    if workers <= 1 or len(jobs) <= 1:
+        for job in tqdm(jobs, desc="train", unit="policy", dynamic_ncols=True, disable=not progress):
+            log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed}")
+            # An interrupted training resumes from its last checkpoint; a finished one returns at once.
+            result = train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=progress)
+            checkpoints[(job.tag, job.seed)] = result.checkpoint
+        return checkpoints
+
+    threads = worker_threads(workers)
+    # A training finished before this call reports no epochs; count it as done from the start.
+    seen = {(job.tag, job.seed): train_cfg.epochs if _finished(job.out_dir) else 0 for job in jobs}
+    log(f"train: {len(jobs)} {train_cfg.policy.type} trainings, {workers} at once ({threads} torch thread(s) each)")
+    bar = tqdm(
+        total=len(jobs) * train_cfg.epochs,
+        initial=sum(seen.values()),
+        desc=f"train x{workers}",
+        unit="epoch",
+        dynamic_ncols=True,
+        disable=not progress,
+    )
+    with ProcessPool(workers, threads) as pool:
+
+        def drain() -> None:
+            for tag, seed, done in pool.messages():
+                bar.update(done - seen[(tag, seed)])
+                seen[(tag, seed)] = done
+
+        pending = {pool.submit(_train_in_worker, train_cfg, list(episodes), job, device): job for job in jobs}
+        while pending:
+            finished = pool.wait(list(pending), timeout=1.0)
+            drain()
+            for future, checkpoint, err in finished:
+                job = pending.pop(future)
+                if err is not None:
+                    raise err
+                checkpoints[(job.tag, job.seed)] = checkpoint
+                log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed} finished")
+        drain()
+    bar.close()
+    return checkpoints
