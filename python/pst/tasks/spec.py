@@ -1,7 +1,7 @@
 """What a task declares: its sizes, T2's λ, the template of its problem spaces, and how each
 policy class trains on it (the paper's hyperparameters and the quick profile's).
 
-Plain data, no torch: `pst.train.paper_config` and `pst.pipeline.make_run_config` turn a
+Plain data, no torch: `pst.train.paper_config` and `pst.run.config.make_run_config` turn a
 task's recipes into training configurations.
 """
 

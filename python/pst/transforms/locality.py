@@ -89,7 +89,7 @@ for run directories and reports that clips no more than the unrounded quantile d
 
 AUTO_LAM = "auto"
 """`--lam auto`: T2's λ chosen from the run's own demonstrations before anything is trained
-(`pst.pipeline.resolve_lam`, `choose_lam`), never from an evaluation set."""
+(`pst.run.job.resolve_lam`, `choose_lam`), never from an evaluation set."""
 
 
 @dataclass(frozen=True)
