@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -48,6 +47,7 @@ import pyarrow.parquet as pq
 from pst import __version__
 from pst.data.dataset import _POINT_FIELDS, _POSE_FIELDS, Dataset, DatasetMetadata, Layout, read_dataset
 from pst.data.episode import Episode
+from pst.fileio import atomic_folder
 from pst.transforms.observation import Observation
 
 CODEBASE_VERSION = "v2.1"
@@ -182,10 +182,8 @@ def export_lerobot(dataset: str | os.PathLike[str] | Dataset, out_dir: str | os.
             "pst_version": m.pst_version,
         },
     }
-    tmp = out_dir.with_name(f".{out_dir.name}.{os.getpid()}.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
-        (tmp / "meta").mkdir(parents=True)
+    with atomic_folder(out_dir) as tmp:
+        (tmp / "meta").mkdir()
         episode_lines, stats_lines, index = [], [], 0
         for i, episode in enumerate(data.episodes):
             T = len(episode)
@@ -227,11 +225,6 @@ def export_lerobot(dataset: str | os.PathLike[str] | Dataset, out_dir: str | os.
         _write_jsonl(tmp / "meta/tasks.jsonl", [{"task_index": 0, "task": m.task}])
         _write_jsonl(tmp / "meta/episodes_stats.jsonl", stats_lines)
         _write_json(tmp / "meta/stats.json", _merge_stats([s["stats"] for s in stats_lines]))
-        if out_dir.exists():
-            out_dir.rmdir()
-        os.replace(tmp, out_dir)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return out_dir
 
 
