@@ -14,6 +14,7 @@ import argparse
 from pathlib import Path
 
 from pst.data.rosbag import add_arguments as rosbag_arguments
+from pst.fileio import refuse_input_as_output
 
 
 def _print_written(path: Path, n_episodes: int, n_steps: int) -> None:
@@ -95,6 +96,7 @@ def add_import_command(subparsers: argparse._SubParsersAction) -> None:
 def _run_import_rosbag(args: argparse.Namespace) -> int:
     from pst.data.rosbag import import_rosbag, spec_of_args
 
+    refuse_input_as_output(args.out, {"BAG": args.bag})
     _write(import_rosbag(args.bag, spec_of_args(args)), args.out)
     return 0
 
@@ -109,6 +111,7 @@ def _column(text: str) -> tuple[str, str]:
 def _run_import_lerobot(args: argparse.Namespace) -> int:
     from pst.data.lerobot import import_lerobot
 
+    refuse_input_as_output(args.out, {"DIR": args.dir})
     _write(import_lerobot(args.dir, columns=dict(args.column)), args.out)
     return 0
 
