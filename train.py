@@ -30,7 +30,9 @@ if TYPE_CHECKING:
 def _resolved(env: str, field: Callable[[RunConfig], object]) -> str:
     """What `field` of a run on `env` resolves to in each profile and policy, e.g.
     `default: mlp 90, diffusion 120; paper: mlp 1200, diffusion 5010`."""
-    from pst.run.config import POLICIES, PROFILES, make_run_config
+    from pst.policies.config import POLICIES
+    from pst.run.config import make_run_config
+    from pst.train.config import PROFILES
 
     return "; ".join(
         f"{profile}: " + ", ".join(f"{policy} {field(make_run_config(env, policy, profile))}" for policy in POLICIES)
@@ -42,8 +44,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The options of `make_run_config`, their defaults and choices taken from it, its Literals
     and, for the sizes, what they resolve to on the default task."""
     from pst.cli.args import lam_values, seed_value, seeds, space_names
-    from pst.run.config import DEVICES, POLICIES, PROFILES, make_run_config
+    from pst.policies.config import POLICIES
+    from pst.run.config import DEVICES, make_run_config
     from pst.tasks import TASK_NAMES, get_task
+    from pst.train.config import PROFILES
 
     default = {name: p.default for name, p in inspect.signature(make_run_config).parameters.items()}
     env = default["env"]
@@ -55,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--policy",
         default=default["policy"],
-        choices=POLICIES,
+        choices=tuple(POLICIES),
         help="MLP BC or transformer Diffusion Policy (default: %(default)s)",
     )
     p.add_argument(

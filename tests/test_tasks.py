@@ -9,8 +9,9 @@ import sys
 from typing import get_args
 
 import pytest
+from pst.policies.config import PolicyType
 from pst.tasks import TASK_NAMES, PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec, get_task
-from pst.train import PolicyType, paper_config
+from pst.train import paper_config
 from pst.transforms.problem_space import Kind
 from test_pipeline import ReachTask
 

@@ -37,7 +37,8 @@ from typing import Any
 import numpy as np
 
 from pst.transforms.observation import Observation
-from pst.transforms.problem_space import _QUAT_TOL, ProblemSpace
+from pst.transforms.problem_space import ProblemSpace
+from pst.transforms.rotations import QUAT_TOL
 
 LATENCY_WINDOW = 100_000
 """Calls `Latency` keeps (at 10 Hz, close to 3 hours); older ones are dropped."""
@@ -172,7 +173,7 @@ def check_observation(observation: Observation | Mapping[str, Any], space: Probl
         quats += [(f"observation.entities[{n!r}]", p[3:]) for n, p in zip(space.entity_names, obs.entities)]
         for name, q in quats:
             norm = float(np.linalg.norm(q))
-            if abs(norm - 1.0) > _QUAT_TOL:
+            if abs(norm - 1.0) > QUAT_TOL:
                 raise ValueError(f"{name}: quaternion (qw, qx, qy, qz) has norm {norm:.6g}, expected 1")
     return obs
 

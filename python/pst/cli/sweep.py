@@ -13,8 +13,10 @@ from typing import Any
 from pst.cli.args import integers, lam_values, names, one_of, positive, seeds, writable
 from pst.cli.errors import UsageError
 from pst.eval.sets import EVAL_SEED
-from pst.run.config import DEVICES, POLICIES, PROFILES, SPACES
+from pst.policies.config import POLICIES
+from pst.run.config import DEVICES, SPACES
 from pst.run.sweep import SweepSpec
+from pst.train.config import PROFILES
 
 
 def _spec_parsers() -> dict[str, Callable[[str], Any]]:
@@ -22,7 +24,7 @@ def _spec_parsers() -> dict[str, Callable[[str], Any]]:
 
     return {
         "env": names(TASK_NAMES),
-        "policy": names(POLICIES),
+        "policy": names(tuple(POLICIES)),
         "spaces": names(SPACES),
         "seeds": seeds,
         "lam": lam_values,

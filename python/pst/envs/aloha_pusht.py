@@ -44,7 +44,7 @@ import numpy as np
 from gymnasium import spaces
 
 from pst._native import DiffIk
-from pst.transforms.rotations import canonical_quat, quat_mul, quat_of_yaw, yaw_of_quat
+from pst.transforms.rotations import QUAT_TOL, canonical_quat, positive_w, quat_mul, quat_of_yaw, yaw_of_quat
 
 SCALE = 0.225 / 150.0
 """Metres per PushT px: the paper's λ is 150 px in simulation and 0.225 m on the robot."""
@@ -116,9 +116,6 @@ TOP_FOVY = 45.0
 """The top camera's vertical field of view, degrees."""
 RENDER_SIZE = (480, 640)
 """Height and width in pixels of `render`'s frames."""
-
-_QUAT_TOL = 1e-3
-"""Largest accepted deviation of an action quaternion's norm from 1 (pst.transforms')."""
 
 
 @dataclass(frozen=True)
@@ -233,11 +230,6 @@ def _compiled() -> mujoco.MjModel:
     return spec.compile()
 
 
-def _positive_w(q: np.ndarray) -> np.ndarray:
-    # pst.transforms.rotations.canonical_quat for one quaternion, without its batching overhead.
-    return -q if q[0] < 0 else q
-
-
 def _slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
     """The unit quaternion a share `t` of the way from `q0` to `q1` (either sign of `q1`)."""
     dot = float(q0 @ q1)
@@ -260,8 +252,8 @@ def check_action(action: Any) -> np.ndarray:
     if not np.isfinite(a).all():
         raise ValueError(f"action: non-finite value at index {int(np.argmin(np.isfinite(a)))}")
     norm = float(np.linalg.norm(a[3:7]))
-    if abs(norm - 1.0) > _QUAT_TOL:
-        raise ValueError(f"action: EE quaternion (indices 3..7) has norm {norm:.6g}, expected 1 (within {_QUAT_TOL})")
+    if abs(norm - 1.0) > QUAT_TOL:
+        raise ValueError(f"action: EE quaternion (indices 3..7) has norm {norm:.6g}, expected 1 (within {QUAT_TOL})")
     return a
 
 
@@ -278,7 +270,7 @@ class PoseActionSpace(spaces.Box):
     def contains(self, x: Any) -> bool:
         if not super().contains(x):
             return False
-        return abs(float(np.linalg.norm(np.asarray(x, dtype=np.float64)[3:7])) - 1.0) <= _QUAT_TOL
+        return abs(float(np.linalg.norm(np.asarray(x, dtype=np.float64)[3:7])) - 1.0) <= QUAT_TOL
 
 
 def action_space() -> PoseActionSpace:
@@ -377,7 +369,7 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         """The pusher site's pose `(7,)` now."""
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, self.data.site_xmat[self._site])
-        return np.concatenate((self.data.site_xpos[self._site], _positive_w(quat)))
+        return np.concatenate((self.data.site_xpos[self._site], positive_w(quat)))
 
     def arm_q(self) -> np.ndarray:
         return self.data.qpos[self._arm_qpos].copy()
@@ -455,14 +447,14 @@ class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
         # Actuation: the arm takes up the command with a first-order lag, plus noise.
         applied = self._applied
         applied[:3] += self._alpha * (target_pos - applied[:3])
-        applied[3:] = _positive_w(_slerp(applied[3:], target_quat, self._alpha))
+        applied[3:] = positive_w(_slerp(applied[3:], target_quat, self._alpha))
         noisy = applied.copy()
         if r.actuation_position_std > 0:
             noisy[:3] += rng.normal(0.0, r.actuation_position_std, 3)
         if r.actuation_angle_std > 0:
             # A rotation vector of isotropic noise (applied in the EE frame: the same law).
             mujoco.mju_quatIntegrate(noisy[3:], rng.normal(0.0, r.actuation_angle_std, 3), 1.0)
-            noisy[3:] = _positive_w(noisy[3:])
+            noisy[3:] = positive_w(noisy[3:])
         np.clip(noisy[:3], WORKSPACE_LOW, WORKSPACE_HIGH, out=noisy[:3])
         dq = self.ik_step(noisy)
         q0 = self.arm_q()

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import importlib
 from typing import TYPE_CHECKING, Any
 
 from pst.policies.base import Batch, PolicyNetwork
 from pst.policies.config import (
+    POLICIES,
     DiffusionConfig,
     LRSchedule,
     MLPConfig,
+    PolicyClass,
     PolicyConfig,
     config_from_dict,
     config_to_dict,
@@ -21,33 +23,25 @@ if TYPE_CHECKING:
     from pst.policies.diffusion import DiffusionPolicy
 
 
-def _diffusion_policy() -> type[PolicyNetwork]:
-    # Imported on first use: diffusers takes seconds to import, which an MLP checkpoint
-    # (pst.deploy, Agent) never needs.
-    from pst.policies.diffusion import DiffusionPolicy
-
-    return DiffusionPolicy
-
-
-_POLICIES: dict[type, Callable[[], type[PolicyNetwork]]] = {
-    MLPConfig: lambda: MLPPolicy,
-    DiffusionConfig: _diffusion_policy,
-}
-
-
 def make_policy(config: PolicyConfig, d_in: int, d_out: int) -> PolicyNetwork:
     """The policy that `config` describes, for `D_in` input and `D_out` action features."""
-    if type(config) not in _POLICIES:
+    entry = next((p for p in POLICIES.values() if type(config) is p.config), None)
+    if entry is None:
         raise ValueError(
-            f"config: expected one of {', '.join(c.__name__ for c in _POLICIES)}, got {type(config).__name__}"
+            f"config: expected one of {', '.join(p.config.__name__ for p in POLICIES.values())}, got {type(config).__name__}"
         )
-    return _POLICIES[type(config)]()(config, d_in, d_out)
+    return _network(entry)(config, d_in, d_out)
+
+
+def _network(entry: PolicyClass) -> type[PolicyNetwork]:
+    module, _, name = entry.network.partition(":")
+    return getattr(importlib.import_module(module), name)
 
 
 def __getattr__(name: str) -> Any:
     """`pst.policies.DiffusionPolicy`, imported when first asked for."""
     if name == "DiffusionPolicy":
-        return _diffusion_policy()
+        return _network(POLICIES["diffusion"])
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 

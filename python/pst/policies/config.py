@@ -9,11 +9,15 @@ overrides what differs (Meta-World: horizon 10, attention dropout 0.3).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from typing import Literal
+from typing import Literal, get_args
 
 from pst.policies.normalizer import NormMode
 
+PolicyType = Literal["mlp", "diffusion"]
+"""The policy classes: MLP behavioural cloning, and the transformer Diffusion Policy (`POLICIES`)."""
 LRSchedule = Literal["constant", "cosine"]
+Sampler = Literal["ddpm", "ddim"]
+PredictionType = Literal["epsilon", "sample"]
 
 
 def _check_common(cfg: MLPConfig | DiffusionConfig) -> None:
@@ -104,12 +108,12 @@ class DiffusionConfig:
     """DDPM diffusion steps in training."""
     num_inference_steps: int = 100
     """Denoising steps at inference (the paper's real robot: DDIM with 16)."""
-    sampler: Literal["ddpm", "ddim"] = "ddpm"
+    sampler: Sampler = "ddpm"
     """The diffusers scheduler used at inference; training always uses the DDPM forward process."""
     beta_schedule: Literal["linear", "squaredcos_cap_v2"] = "squaredcos_cap_v2"
     clip_sample: bool = True
     """Clip the denoised sample to [-1, 1], the range of the min-max normalisation."""
-    prediction_type: Literal["epsilon", "sample"] = "epsilon"
+    prediction_type: PredictionType = "epsilon"
     normalization: NormMode = "minmax"
     lr: float = 1e-4
     """AdamW peak learning rate."""
@@ -136,7 +140,7 @@ class DiffusionConfig:
             raise ValueError(f"n_layers: expected >= 1, got {self.n_layers}")
         if self.n_cond_layers < 0:
             raise ValueError(f"n_cond_layers: expected >= 0, got {self.n_cond_layers}")
-        for name, allowed in (("sampler", ("ddpm", "ddim")), ("prediction_type", ("epsilon", "sample"))):
+        for name, allowed in (("sampler", get_args(Sampler)), ("prediction_type", get_args(PredictionType))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"{name}: expected one of {', '.join(allowed)}, got {getattr(self, name)!r}")
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
@@ -147,7 +151,25 @@ class DiffusionConfig:
 
 PolicyConfig = MLPConfig | DiffusionConfig
 
-_CONFIGS: dict[str, type] = {"mlp": MLPConfig, "diffusion": DiffusionConfig}
+
+@dataclass(frozen=True)
+class PolicyClass:
+    """One policy class of `POLICIES`: its config, its network and its name in reports."""
+
+    config: type[MLPConfig] | type[DiffusionConfig]
+    network: str
+    """`module:class` of its `pst.policies.PolicyNetwork`, imported on first use (`make_policy`):
+    diffusers takes seconds to import, which an MLP checkpoint never needs."""
+    label: str
+    """Its short name in tables and figures."""
+
+
+POLICIES: dict[PolicyType, PolicyClass] = {
+    "mlp": PolicyClass(MLPConfig, "pst.policies.mlp:MLPPolicy", "MLP"),
+    "diffusion": PolicyClass(DiffusionConfig, "pst.policies.diffusion:DiffusionPolicy", "DP"),
+}
+"""The one registry of policy classes, keyed by `PolicyType` (each config's `type`), in the
+order tables and figures list them."""
 
 
 def config_to_dict(config: PolicyConfig) -> dict:
@@ -158,9 +180,9 @@ def config_to_dict(config: PolicyConfig) -> dict:
 def config_from_dict(d: dict) -> PolicyConfig:
     """The config that `config_to_dict` wrote (the `type` key picks the class)."""
     kind = d.get("type")
-    if kind not in _CONFIGS:
-        raise ValueError(f"config: unknown policy type {kind!r}; expected one of {', '.join(_CONFIGS)}")
+    if kind not in POLICIES:
+        raise ValueError(f"config: unknown policy type {kind!r}; expected one of {', '.join(POLICIES)}")
     fields = dict(d)
     if "betas" in fields:
         fields["betas"] = tuple(fields["betas"])
-    return _CONFIGS[kind](**fields)
+    return POLICIES[kind].config(**fields)

@@ -14,21 +14,16 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, get_args
 
 from pst.eval.sets import EVAL_SEED
-from pst.policies.config import config_from_dict
-from pst.tasks.spec import QUICK
-from pst.train.config import PolicyType, TrainConfig, paper_config
+from pst.policies.config import POLICIES, PolicyType
+from pst.train.config import Profile, TrainConfig, recipe
 from pst.transforms.locality import AUTO_LAM
 from pst.transforms.problem_space import Kind
 
 if TYPE_CHECKING:
     from pst.tasks.base import Task
 
-Profile = Literal["default", "paper"]
-"""`default`: the quick profile (`QUICK`, or the task's own); `paper`: the paper's recipe."""
 Device = Literal["auto", "cpu", "cuda"]
 SPACES: tuple[Kind, ...] = get_args(Kind)
-POLICIES: tuple[PolicyType, ...] = get_args(PolicyType)
-PROFILES: tuple[Profile, ...] = get_args(Profile)
 DEVICES: tuple[Device, ...] = get_args(Device)
 
 
@@ -145,7 +140,7 @@ def make_run_config(
     paper has no recipe for it.
     """
     from pst.tasks import get_task
-    from pst.tasks.recorded import RecordedTask, dataset_task
+    from pst.tasks.recorded import dataset_task
 
     n_data = None
     if data is not None:
@@ -156,8 +151,6 @@ def make_run_config(
 
     if policy not in POLICIES:
         raise ValueError(f"policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
-    if profile not in PROFILES:
-        raise ValueError(f"profile: expected one of {', '.join(PROFILES)}, got {profile!r}")
     if device not in DEVICES:
         raise ValueError(f"device: expected one of {', '.join(DEVICES)}, got {device!r}")
     bad = [s for s in spaces if s not in SPACES]
@@ -177,37 +170,15 @@ def make_run_config(
     if len(lams) > 1 and "T2" not in spaces:
         raise ValueError("lam: several λ values only make sense with T2 in --spaces")
 
-    if base is None and isinstance(task, RecordedTask):
-        if profile == "paper":
-            raise ValueError(f"profile: the paper has no recipe for {task.name!r} (a recorded dataset); use 'default'")
-        # The profile below sets the epochs and batch size; the network is the policy config's default.
-        base = TrainConfig(policy=config_from_dict({"type": policy}), epochs=1, batch_size=1)
-    train = base if base is not None else paper_config(policy, task)
-    if train.policy.type != policy:
-        raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
+    made = recipe(policy, task, profile, base)
+    train = made.train
     # T2 with each λ, built now: the problem space's own check of λ, before any work is done.
     for lam in lams:
         if lam != AUTO_LAM:
             task.problem_space("T2", lam, train.policy.history, train.policy.chunk)
-    n_eval_id, n_eval_ood = spec.n_eval_id, spec.n_eval_ood
-    n_workers = 1
-    if profile == "paper":
-        n_seeds, n_demos = spec.paper[policy].seeds, spec.n_demos
-    else:
-        quick = spec.quick.get(policy, QUICK[policy])
-        train = dataclasses.replace(
-            train,
-            epochs=quick.epochs,
-            batch_size=quick.batch_size,
-            precision=quick.precision,
-            checkpoint_every=quick.checkpoint_every or train.checkpoint_every,
-            policy=dataclasses.replace(train.policy, **quick.policy),
-        )
-        n_seeds, n_demos, n_workers = quick.seeds, quick.demos or spec.n_demos, quick.workers
-        n_eval_id, n_eval_ood = quick.eval_id or n_eval_id, quick.eval_ood or n_eval_ood
     if epochs is not None:
         train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
-    seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(n_seeds))
+    seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(made.seeds))
     if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
         raise ValueError(f"seeds: expected distinct non-negative seeds, got {seeds}")
     for name, value in (("demo_seed", demo_seed), ("eval_seed", eval_seed)):
@@ -223,14 +194,14 @@ def make_run_config(
         lams=lams,
         seeds=seeds,
         train=train,
-        demos=n_data if n_data is not None else demos if demos is not None else n_demos,
-        eval_id=eval_id if eval_id is not None else n_eval_id,
-        eval_ood=eval_ood if eval_ood is not None else n_eval_ood,
+        demos=n_data if n_data is not None else demos if demos is not None else made.demos,
+        eval_id=eval_id if eval_id is not None else made.eval_id,
+        eval_ood=eval_ood if eval_ood is not None else made.eval_ood,
         demo_seed=demo_seed,
         eval_seed=eval_seed,
         device=device,
         data_dir=data_dir,
-        workers=workers if workers is not None else n_workers,
+        workers=workers if workers is not None else made.workers,
         data=data,
     )
     for name in ("demos", "eval_id", "eval_ood", "workers"):

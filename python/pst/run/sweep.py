@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 from pst.eval.sets import EVAL_SEED
 from pst.fileio import write_json_atomic
-from pst.run.config import SPACES, Device, Profile, RunConfig, make_run_config, tag
+from pst.run.config import SPACES, Device, RunConfig, make_run_config, tag
 from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, lock, mark_done, read_index
 from pst.run.job import check_resumable, collect_or_load, dataset_path, resolve_lam
 from pst.run.pool import ProcessPool
@@ -42,8 +42,9 @@ from pst.run.schedule import worker_threads
 from pst.transforms.locality import AUTO_LAM
 
 if TYPE_CHECKING:
+    from pst.policies.config import PolicyType
     from pst.tasks.base import Task
-    from pst.train.config import PolicyType, TrainConfig
+    from pst.train.config import Profile, TrainConfig
     from pst.transforms.problem_space import Kind
 
 ATTEMPTS = 2

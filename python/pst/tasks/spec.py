@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from pst.device import Precision
-    from pst.train.config import PolicyType
+    from pst.policies.config import PolicyType
     from pst.transforms.problem_space import ActionKind, Dim, Frame, Rotation
 
 

@@ -3,13 +3,12 @@
 from pst.device import resolve_device
 from pst.train.agent import Agent
 from pst.train.checkpoint import load_checkpoint
-from pst.train.config import PolicyType, TrainConfig, paper_config
+from pst.train.config import TrainConfig, paper_config
 from pst.train.loop import CHECKPOINT_NAME, RUN_JSON_NAME, TrainResult, train
 
 __all__ = [
     "Agent",
     "CHECKPOINT_NAME",
-    "PolicyType",
     "RUN_JSON_NAME",
     "TrainConfig",
     "TrainResult",

@@ -1,18 +1,23 @@
-"""The training run's configuration, and the paper's from a task's recipe."""
+"""The training run's configuration, and the one place a profile's recipe becomes one: the
+paper's from a task's `PaperRecipe` (`paper_config`), the quick one from its `QuickProfile`
+(`recipe`)."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Literal, get_args
 
 from pst.device import PRECISIONS, Precision
-from pst.policies.config import DiffusionConfig, MLPConfig, PolicyConfig, config_from_dict
+from pst.policies.config import POLICIES, PolicyConfig, PolicyType, config_from_dict
 
 if TYPE_CHECKING:
     from pst.tasks.base import Task
 
-PolicyType = Literal["mlp", "diffusion"]
-"""The policy classes: MLP behavioural cloning, and the transformer Diffusion Policy."""
+Profile = Literal["default", "paper"]
+"""`default`: the quick profile (the task's `TaskSpec.quick`, else `pst.tasks.spec.QUICK`);
+`paper`: the paper's recipe (`TaskSpec.paper`)."""
+PROFILES: tuple[Profile, ...] = get_args(Profile)
 
 
 @dataclass(frozen=True)
@@ -33,8 +38,10 @@ class TrainConfig:
     computes it natively), with fp32 weights and optimiser state either way (`pst.device`)."""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.policy, (MLPConfig, DiffusionConfig)):
-            raise ValueError(f"policy: expected MLPConfig or DiffusionConfig, got {type(self.policy).__name__}")
+        configs = tuple(p.config for p in POLICIES.values())
+        if not isinstance(self.policy, configs):
+            names = " or ".join(c.__name__ for c in configs)
+            raise ValueError(f"policy: expected {names}, got {type(self.policy).__name__}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision: expected one of {', '.join(PRECISIONS)}, got {self.precision!r}")
         for name in ("epochs", "batch_size", "checkpoint_every"):
@@ -55,11 +62,65 @@ class TrainConfig:
 def paper_config(policy: PolicyType, task: Task) -> TrainConfig:
     """The paper's hyperparameters for `policy` on `task`: the task's recipe
     (`TaskSpec.paper`) over the policy config's defaults."""
-    if policy not in get_args(PolicyType):
-        raise ValueError(f"policy: expected one of {', '.join(get_args(PolicyType))}, got {policy!r}")
+    if policy not in POLICIES:
+        raise ValueError(f"policy: expected one of {', '.join(POLICIES)}, got {policy!r}")
     if policy not in task.spec.paper:
         raise ValueError(f"policy: the paper gives no {policy} hyperparameters for {task.name}")
     recipe = task.spec.paper[policy]
     return TrainConfig(
         policy=config_from_dict({"type": policy, **recipe.policy}), epochs=recipe.epochs, batch_size=recipe.batch_size
+    )
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """What a profile gives one policy class on one task: the training and the run's sizes."""
+
+    train: TrainConfig
+    seeds: int
+    """Training seeds per space (seeds 0..seeds-1)."""
+    demos: int
+    eval_id: int
+    eval_ood: int
+    workers: int
+    """Trainings at once on a CPU."""
+
+
+def recipe(policy: PolicyType, task: Task, profile: Profile, base: TrainConfig | None = None) -> Recipe:
+    """`profile`'s recipe of `policy` on `task`, starting from `base` (default: `paper_config`;
+    for a recorded dataset, which the paper has no recipe for, the policy config's defaults).
+    The `paper` profile keeps `base` and takes the paper's seeds and the task's sizes; `default`
+    applies the task's quick profile of `policy` (`TaskSpec.quick`, else `QUICK`)."""
+    from pst.tasks.recorded import RecordedTask
+    from pst.tasks.spec import QUICK
+
+    if profile not in PROFILES:
+        raise ValueError(f"profile: expected one of {', '.join(PROFILES)}, got {profile!r}")
+    spec = task.spec
+    if base is None and isinstance(task, RecordedTask):
+        if profile == "paper":
+            raise ValueError(f"profile: the paper has no recipe for {task.name!r} (a recorded dataset); use 'default'")
+        # The profile below sets the epochs and batch size; the network is the policy config's default.
+        base = TrainConfig(policy=config_from_dict({"type": policy}), epochs=1, batch_size=1)
+    train = base if base is not None else paper_config(policy, task)
+    if train.policy.type != policy:
+        raise ValueError(f"base: a {train.policy.type} configuration, but policy is {policy!r}")
+    if profile == "paper":
+        return Recipe(train, spec.paper[policy].seeds, spec.n_demos, spec.n_eval_id, spec.n_eval_ood, workers=1)
+    quick = spec.quick.get(policy, QUICK[policy])
+    train = dataclasses.replace(
+        train,
+        epochs=quick.epochs,
+        batch_size=quick.batch_size,
+        precision=quick.precision,
+        checkpoint_every=quick.checkpoint_every or train.checkpoint_every,
+        policy=dataclasses.replace(train.policy, **quick.policy),
+    )
+    return Recipe(
+        train,
+        quick.seeds,
+        quick.demos or spec.n_demos,
+        quick.eval_id or spec.n_eval_id,
+        quick.eval_ood or spec.n_eval_ood,
+        quick.workers,
     )

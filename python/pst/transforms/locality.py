@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -22,8 +22,6 @@ from pst.transforms.observation import Observation
 
 if TYPE_CHECKING:
     from pathlib import Path
-
-    from pst.data.episode import Episode
 
 
 @dataclass(frozen=True)
@@ -64,8 +62,15 @@ def ee_distances(obs: Observation, entity_names: tuple[str, ...], target_names: 
     return EEDistances(tuple(entity_names) + tuple(target_names), dist.reshape(math.prod(dist.shape[:-1]), k + f))
 
 
+class Recorded(Protocol):
+    """What `episode_distances` reads of an episode (`pst.data.Episode`): its observations."""
+
+    @property
+    def obs(self) -> Observation: ...
+
+
 def episode_distances(
-    episodes: Sequence[Episode], entity_names: tuple[str, ...], target_names: tuple[str, ...]
+    episodes: Sequence[Recorded], entity_names: tuple[str, ...], target_names: tuple[str, ...]
 ) -> EEDistances:
     """`ee_distances` over every step of every episode (a dataset's demonstrated states)."""
     if len(episodes) == 0:

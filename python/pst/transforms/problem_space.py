@@ -18,16 +18,13 @@ import numpy as np
 
 from pst import _native
 from pst.transforms.observation import Observation
-from pst.transforms.rotations import positive_w, quat_conj, quat_mul, quat_of_yaw, wrap_angle, yaw_of_quat
+from pst.transforms.rotations import QUAT_TOL, positive_w, quat_conj, quat_mul, quat_of_yaw, wrap_angle, yaw_of_quat
 
 Kind = Literal["P", "T1", "T2"]
 Dim = Literal[2, 3]
 Frame = Literal["translation", "yaw", "full"]
 ActionKind = Literal["absolute", "delta", "velocity"]
 Rotation = Literal["sincos", "quat", "rot6d"]
-
-_QUAT_TOL = 1e-3
-"""Largest accepted deviation of an input quaternion's norm from 1 (the Rust functions' tolerance)."""
 _MIN_PRED_QUAT_NORM = 1e-6
 """Predicted quaternions are normalised before use; below this norm no rotation can be read off."""
 _NAME_FIELDS = ("entity_names", "target_names", "extra_names", "action_extra_names")
@@ -47,9 +44,9 @@ def _check_array(name: str, a: Any, shape: tuple[int | None, ...], expected: str
 
 
 def _check_unit_quats(name: str, q: np.ndarray) -> None:
-    """ValueError naming the first `(..., 4)` quaternion whose norm is off 1 by more than `_QUAT_TOL`."""
+    """ValueError naming the first `(..., 4)` quaternion whose norm is off 1 by more than `QUAT_TOL`."""
     n2 = np.einsum("...i,...i->...", q, q)
-    bad = (n2 < (1.0 - _QUAT_TOL) ** 2) | (n2 > (1.0 + _QUAT_TOL) ** 2)
+    bad = (n2 < (1.0 - QUAT_TOL) ** 2) | (n2 > (1.0 + QUAT_TOL) ** 2)
     if bad.any():
         row = tuple(int(i) for i in np.argwhere(bad)[0])
         raise ValueError(f"{name}: quaternion at index {row} has norm {np.linalg.norm(q[row]):.6g}, expected 1")

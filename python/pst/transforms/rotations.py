@@ -7,6 +7,10 @@ import math
 
 import numpy as np
 
+QUAT_TOL = 1e-3
+"""How far off unit norm an input quaternion may be (as the Rust side's
+`QUATERNION_NORM_TOLERANCE`); pst refuses quaternions beyond it rather than guess."""
+
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     """Angles in radians wrapped to (-π, π]."""
