@@ -3,21 +3,26 @@
 A bag holds streams of timestamped poses at their own rates; a pst dataset holds episodes of
 steps at one control rate. The import:
 
-1. **Reads** the named topics with `mcap-ros2-support`'s decoder (the bag's own message
+1. **Checks** each MCAP file whole before decoding any of it: its framing (a truncated or empty
+   file is named as such), its data-section, summary and attachment CRCs, then every chunk's CRC
+   as it is read; a damaged file is one ValueError naming it (`mcap`'s own reader checks chunks
+   only when asked, and never the summary). A CRC its writer left 0 was not computed and cannot
+   be checked (mcap's Python writer computes no data-section CRC).
+2. **Reads** the named topics with `mcap-ros2-support`'s decoder (the bag's own message
    definitions, CDR): ``geometry_msgs/msg/PoseStamped``, ``geometry_msgs/msg/TransformStamped``,
    ``tf2_msgs/msg/TFMessage`` (one child frame of it: ``TOPIC:CHILD_FRAME``, e.g. ``/tf:tool0``) and
    ``sensor_msgs/msg/JointState`` (one joint: ``TOPIC:JOINT``; the first joint without it). Each
    sample's time is its header stamp (``sec + nanosec``); ROS quaternions ``x, y, z, w`` become
    pst's ``qw, qx, qy, qz``.
-2. **Splits episodes** where any stream has a gap longer than `gap_periods` control periods
+3. **Splits episodes** where any stream has a gap longer than `gap_periods` control periods
    (the recording paused), and, with an episode topic, at the log time of each of its messages
    (a message marks an episode's start; its type does not matter).
-3. **Resamples** each episode onto the control grid ``t0 + k · dt``, from the latest first sample
+4. **Resamples** each episode onto the control grid ``t0 + k · dt``, from the latest first sample
    to the earliest last sample of all streams, so every value is interpolated between two real
    samples, never extrapolated: positions and joint values linearly, quaternions by SLERP (the
    shorter arc). A stream sampled slower than the control rate is interpolated too; one with a
    gap longer than `gap_periods` periods has already ended the episode.
-4. **Builds steps.** The observation is the EE pose, each entity's pose, each target's point (a
+5. **Builds steps.** The observation is the EE pose, each entity's pose, each target's point (a
    topic's position, or a fixed point) and the gripper joint (extra ``gripper``). The action is,
    with ``--action-from ee``, the EE pose of the next step (what a position-controlled arm was
    commanded to reach; an episode's last grid point has no next step and only ends it), or with
@@ -31,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -169,11 +175,113 @@ def _bag_files(bag: Path) -> list[Path]:
     return [bag]
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+_FOOTER, _DATA_END, _ATTACHMENT = 0x02, 0x0F, 0x09
+
+
+def _damaged(path: Path, what: str) -> ValueError:
+    return ValueError(f"BAG: {path} is damaged: {what}; nothing was imported")
+
+
+def _check_file(path: Path) -> None:
+    """Refuse a file that is not a complete MCAP, or whose data, summary or attachment CRC does
+    not match its bytes, before any of it is decoded (a chunk's CRC is checked as it is read).
+
+    The records are walked by their lengths, checked against the file's size, then the data
+    section (every byte before DataEnd) is hashed: a flipped length or compression field is
+    caught here, not met as a decoder error or a huge allocation."""
+    import struct
+    import zlib
+
+    size = path.stat().st_size
+    if size == 0:
+        raise ValueError(f"BAG: {path} is empty (0 bytes), not an MCAP file")
+    with open(path, "rb") as f:
+        head = f.read(len(MCAP_MAGIC))
+        if head != MCAP_MAGIC:
+            if head.startswith(b"SQLite"):
+                hint = "a rosbag2 SQLite bag: convert it with `ros2 bag convert` to MCAP storage"
+            else:
+                hint = "record with `ros2 bag record -s mcap`"
+            if MCAP_MAGIC.startswith(head):
+                raise ValueError(f"BAG: {path} is truncated: {size} bytes, not even the MCAP header")
+            raise ValueError(f"BAG: {path} is not an MCAP file (it starts with {head[:8]!r}); {hint}")
+        pos, data_end, footer = len(MCAP_MAGIC), None, None
+        attachments: list[tuple[int, int]] = []
+        while footer is None:
+            f.seek(pos)
+            header = f.read(9)
+            if len(header) < 9:
+                break
+            opcode, length = struct.unpack("<BQ", header)
+            if length > size - pos - 9:
+                break
+            if opcode == _DATA_END:
+                data_end = pos
+            elif opcode == _ATTACHMENT:
+                if length < 4:
+                    raise _damaged(path, f"its attachment at byte {pos} is {length} bytes, too short for its CRC")
+                attachments.append((pos, length))
+            elif opcode == _FOOTER:
+                footer = pos
+            pos += 9 + length
+        if footer is None or data_end is None or size - pos != len(MCAP_MAGIC):
+            raise ValueError(
+                f"BAG: {path} is truncated or damaged: no complete MCAP record at byte {pos} of {size} "
+                "(a recording cut off before it was closed?); `mcap recover` salvages what it holds"
+            )
+        f.seek(size - len(MCAP_MAGIC))
+        if f.read() != MCAP_MAGIC:
+            raise _damaged(path, "its closing magic bytes are wrong")
+
+        def crc_of(start: int, end: int) -> int:
+            f.seek(start)
+            crc, left = 0, end - start
+            while left > 0:
+                block = f.read(min(left, 1 << 20))
+                crc, left = zlib.crc32(block, crc), left - len(block)
+            return crc
+
+        f.seek(data_end + 9)
+        (stored,) = struct.unpack("<I", f.read(4))
+        if stored and crc_of(0, data_end) != stored:
+            raise _damaged(path, "its data section's CRC does not match")
+        f.seek(footer + 9)
+        summary_start, _, stored = struct.unpack("<QQI", f.read(20))
+        if not (summary_start == 0 or data_end < summary_start <= footer):
+            raise _damaged(path, f"its footer points the summary at byte {summary_start}")
+        if stored and crc_of(summary_start or footer, footer + 9 + 16) != stored:
+            raise _damaged(path, "its summary section's CRC does not match")
+        for at, length in attachments:
+            f.seek(at + 9 + length - 4)
+            (stored,) = struct.unpack("<I", f.read(4))
+            if stored and crc_of(at + 9, at + 9 + length - 4) != stored:
+                raise _damaged(path, f"the CRC of its attachment at byte {at} does not match")
+
+
+def _messages(path: Path, topics: set[str]) -> Iterator[tuple[Any, Any, Any]]:
+    """`(schema, channel, message)` of every message on `topics` in the MCAP file `path`, in
+    file order, every chunk's CRC checked as it is read; a record the reader cannot parse is a
+    ValueError naming the file."""
+    from mcap.reader import NonSeekingReader
+
+    _check_file(path)
+    with open(path, "rb") as stream:
+        messages = NonSeekingReader(stream, validate_crcs=True).iter_messages(topics=topics, log_time_order=False)
+        while True:
+            try:
+                item = next(messages)
+            except StopIteration:
+                return
+            except Exception as err:  # the reader's errors have no common base (mcap, zstd, lz4, struct)
+                raise _damaged(path, f"{type(err).__name__}: {err}") from None
+            yield item
+
+
 def _read_streams(
     bag: Path, sources: list[Source], episode_topic: str | None
 ) -> tuple[dict[Source, _Stream], list[float], int]:
     """The streams, the episode topic's message times (s after the origin), the origin (ns)."""
-    from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
     topics = {s.topic for s in sources}
@@ -182,14 +290,28 @@ def _read_streams(
     types: dict[str, str] = {}
     starts: list[int] = []
     for path in _bag_files(bag):
-        with open(path, "rb") as stream:
-            reader = make_reader(stream, decoder_factories=[DecoderFactory()])
-            if episode_topic is not None:
-                starts += [m.log_time for _, _, m in reader.iter_messages(topics=[episode_topic])]
-            for schema, channel, _, msg in reader.iter_decoded_messages(topics=sorted(topics)):
-                types[channel.topic] = schema.name
-                for source in (s for s in sources if s.topic == channel.topic):
-                    kinds[source] = _append(source, schema.name, msg, *samples[source])
+        # Schema ids are per file: a decoder cached under one file's id is wrong in the next.
+        decoders = DecoderFactory()
+        for schema, channel, message in _messages(path, topics | ({episode_topic} if episode_topic else set())):
+            if channel.topic == episode_topic:
+                starts.append(message.log_time)
+            if channel.topic not in topics:
+                continue
+            try:
+                decode = decoders.decoder_for(channel.message_encoding, schema)
+                msg = None if decode is None else decode(message.data)
+            except Exception as err:  # the CDR decoder's errors have no common base either
+                raise _damaged(
+                    path, f"a message on {channel.topic} at log time {message.log_time} ns cannot be decoded ({err})"
+                ) from None
+            if msg is None:
+                raise ValueError(
+                    f"{channel.topic}: messages encoded as {channel.message_encoding!r} in {path}; "
+                    "pst reads ROS 2 messages (CDR with a ros2msg schema)"
+                )
+            types[channel.topic] = schema.name
+            for source in (s for s in sources if s.topic == channel.topic):
+                kinds[source] = _append(source, schema.name, msg, *samples[source])
     missing = sorted(t for t in topics if t not in types)
     if missing:
         raise ValueError(f"BAG: {bag} has no messages on {', '.join(missing)}")
