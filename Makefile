@@ -41,8 +41,8 @@ lerobot-env:  ## a Python 3.12 venv (LEROBOT_VENV) with lerobot 0.6.1, pst and i
 	test -x $(LEROBOT_PYTHON) || $(PYTHON312) -m venv $(LEROBOT_VENV)
 	$(LEROBOT_PYTHON) -m pip install --quiet "lerobot[training]==0.6.1" "pytest>=8" -e ./crates/pst-py -e ./integrations/lerobot_env_pst
 
-test-lerobot:  ## the tests against the real LeRobot (tests/with_lerobot), in LEROBOT_VENV (make lerobot-env builds it)
-	HF_HUB_OFFLINE=1 $(LEROBOT_PYTHON) -m pytest tests/with_lerobot
+test-lerobot:  ## the tests against the real LeRobot (tests/lerobot), in LEROBOT_VENV (make lerobot-env builds it)
+	HF_HUB_OFFLINE=1 $(LEROBOT_PYTHON) -m pytest tests/lerobot
 
 # The cargo checks build in the dev profile (target/debug), the tests in release: neither
 # invalidates the other's artefacts, and clippy and rustdoc share the dependencies' metadata.

@@ -7,7 +7,7 @@ and the processor steps ``pst_problem_space_observation`` / ``pst_problem_space_
 `ProcessorStepRegistry`, so that a policy saved with them loads again. docs/LEROBOT.md.
 """
 
-from lerobot_env_pst.env import DEFAULT_EVAL_SEED, PstEnv, PstPushTEnv
+from lerobot_env_pst.env import PstEnv, PstPushTEnv
 from lerobot_env_pst.pipelines import make_processors
 from lerobot_env_pst.processor import (
     ACTION_STEP,
@@ -20,7 +20,6 @@ from lerobot_env_pst.processor import (
 
 __all__ = [
     "ACTION_STEP",
-    "DEFAULT_EVAL_SEED",
     "OBSERVATION_STEP",
     "ProblemSpaceActionStep",
     "ProblemSpaceObservationStep",

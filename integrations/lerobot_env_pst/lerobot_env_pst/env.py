@@ -16,7 +16,7 @@ agent position, px.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Literal, get_args
 
 import gymnasium as gym
@@ -27,15 +27,12 @@ from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from pst.data.lerobot_features import feature_names, features
 from pst.envs.pusht import RustPushTEnv
 from pst.envs.splits import Split, check_split
-from pst.eval.sets import make_eval_sets
-from pst.pipeline import RunConfig
+from pst.eval.sets import EVAL_SEED, make_eval_sets
 from pst.tasks import get_task
 
 PstTask = Literal["rust-pusht"]
 """The pst tasks the plugin serves."""
 GYM_NAMESPACE = "lerobot_env_pst"
-DEFAULT_EVAL_SEED: int = {f.name: f.default for f in fields(RunConfig)}["eval_seed"]
-"""pst's evaluation seed (`train.py`'s default), so both evaluations start from the same states."""
 _PUSHT = get_task("rust-pusht")
 _STATE_NAMES, _ENV_STATE_NAMES = feature_names(_PUSHT.problem_space("P", None, 1, 1))
 
@@ -57,7 +54,7 @@ class PstPushTEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, split: Split = "ood", eval_seed: int = DEFAULT_EVAL_SEED, render_mode: str | None = None):
+    def __init__(self, split: Split = "ood", eval_seed: int = EVAL_SEED, render_mode: str | None = None):
         self.task = _PUSHT.name
         """The task's name, and `task_description` a sentence: what LeRobot hands language-conditioned policies."""
         self.task_description = "Push the T block so that its keypoint lies on the target."
@@ -119,7 +116,7 @@ class PstEnv(EnvConfig):
     task: str | None = _PUSHT.name
     fps: int = round(1.0 / _PUSHT.layout.dt)
     split: str = "ood"
-    eval_seed: int = DEFAULT_EVAL_SEED
+    eval_seed: int = EVAL_SEED
     episode_length: int = _PUSHT.spec.horizon
     render_mode: str = "rgb_array"
     features: dict[str, PolicyFeature] = field(
@@ -151,4 +148,4 @@ class PstEnv(EnvConfig):
         }
 
 
-__all__ = ["DEFAULT_EVAL_SEED", "PstEnv", "PstPushTEnv", "PstTask"]
+__all__ = ["PstEnv", "PstPushTEnv", "PstTask"]

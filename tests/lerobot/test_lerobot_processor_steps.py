@@ -10,7 +10,8 @@ import gc
 import numpy as np
 import pytest
 
-pytest.importorskip("lerobot", reason="needs lerobot (Python >= 3.12): make lerobot-env && make test-lerobot")
+# A submodule: in an env without LeRobot, tests/lerobot itself imports as a namespace package `lerobot`.
+pytest.importorskip("lerobot.processor", reason="needs lerobot (Python >= 3.12): make lerobot-env && make test-lerobot")
 
 import torch  # noqa: E402
 from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature  # noqa: E402

@@ -10,14 +10,15 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("lerobot", reason="needs lerobot (Python >= 3.12): make lerobot-env && make test-lerobot")
+# A submodule: in an env without LeRobot, tests/lerobot itself imports as a namespace package `lerobot`.
+pytest.importorskip("lerobot.processor", reason="needs lerobot (Python >= 3.12): make lerobot-env && make test-lerobot")
 
 from lerobot.envs import make_env  # noqa: E402
 from lerobot.envs.configs import EnvConfig  # noqa: E402
 from lerobot.envs.utils import preprocess_observation  # noqa: E402
-from lerobot_env_pst import DEFAULT_EVAL_SEED, PstEnv  # noqa: E402
+from lerobot_env_pst import PstEnv  # noqa: E402
 from pst.envs.pusht import PushTExpert  # noqa: E402
-from pst.eval.sets import make_eval_sets  # noqa: E402
+from pst.eval.sets import EVAL_SEED, make_eval_sets  # noqa: E402
 from pst.tasks import get_task  # noqa: E402
 
 
@@ -48,7 +49,7 @@ def test_config_refuses_an_unknown_split_and_task():
 
 def test_episodes_start_from_pst_evaluation_sets_and_the_expert_solves_them():
     task = get_task("rust-pusht")
-    ood = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, DEFAULT_EVAL_SEED).ood
+    ood = make_eval_sets(task, task.spec.n_eval_id, task.spec.n_eval_ood, EVAL_SEED).ood
     env = make_env(PstEnv(split="ood", render_mode="rgb_array"), n_envs=3)["pst"][0]
     try:
         seeds = [0, 5, 399]
