@@ -100,11 +100,13 @@ def input_features(space: ProblemSpace) -> dict[str, PolicyFeature]:
     LeRobot's ACT and Diffusion read both (a space that drops the EE's own pose, T1/T2 at
     history 1 and chunk 1, needs extras or a chunk > 1)."""
     n_state = int(_state_mask(space).sum())
-    if n_state == 0 or n_state == space.input_dim:
+    if n_state == 0:
         raise ValueError(
-            f"space: {n_state} of its {space.input_dim} input features are the EE's or extras; LeRobot's policies "
-            "need both observation.state and observation.environment_state (use a chunk > 1, which keeps the EE's features)"
+            f"space: none of its {space.input_dim} input features is the EE's or an extra (T1/T2 at chunk 1 drop the "
+            "EE's own pose), and LeRobot's policies read observation.state: use a chunk > 1"
         )
+    if n_state == space.input_dim:
+        raise ValueError("space: no entity or target, and LeRobot's policies read observation.environment_state")
     return {
         OBS_STATE: PolicyFeature(type=FeatureType.STATE, shape=(n_state,)),
         OBS_ENV_STATE: PolicyFeature(type=FeatureType.ENV, shape=(space.input_dim - n_state,)),
