@@ -1,0 +1,320 @@
+"""The main job behind `train.py`: collect (or reuse) demonstrations, train one policy class in
+each problem space and seed, evaluate every trained policy on the same fixed ID/OOD starts,
+and write the report.
+
+A run directory holds everything a run produces and is enough to resume it::
+
+    run_config.json     the resolved configuration (a resumed run must match it)
+    eval_sets.npz       the fixed evaluation starts
+    train/<tag>/seed<k>/ checkpoints of one training (tag: P, T1, T2 or T2-lam<λ>, `pst.run.config.tag`)
+    eval/<tag>-seed<k>.json  per-episode records of one evaluation
+    results.json, report.md, binned.png, heatmaps.png[, lambda_ablation.png]
+
+Re-running the same command with the same `--out` skips finished trainings and evaluations and
+resumes an interrupted training from its last checkpoint.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pst.eval.report import episode_records, reward_digits, summary, write_report
+from pst.eval.rollout import rollout
+from pst.eval.sets import EvalSets, load_or_make_eval_sets
+from pst.fileio import read_json, write_json_atomic
+from pst.run.config import RunConfig, resolve_auto
+from pst.run.provenance import versions
+from pst.run.schedule import TrainJob, train_all
+from pst.tasks.base import Task
+from pst.transforms.locality import AUTO_LAM
+
+if TYPE_CHECKING:
+    from pst.data.episode import Episode
+
+Log = Callable[[str], object]
+
+
+def dataset_path(cfg: RunConfig) -> Path:
+    """The run's demonstrations: its `data`, else their cache `<data_dir>/<env>-<demos>-<demo_seed>.mcap`."""
+    if cfg.data is not None:
+        return Path(cfg.data)
+    return Path(cfg.data_dir) / f"{cfg.env}-{cfg.demos}-{cfg.demo_seed}.mcap"
+
+
+def collect_or_load(cfg: RunConfig, task: Task, log: Log = print) -> list[Episode]:
+    """The run's expert demonstrations: read from the cache if there, else collected and cached.
+
+    A cached file must come from the same task, count, seed and task parameters; anything else
+    raises ValueError. A run on `data` reads every episode of it.
+    """
+    from pst.data.dataset import DatasetError, read_dataset
+
+    path = dataset_path(cfg)
+    if cfg.data is not None:
+        data = read_dataset(path)
+        if (data.metadata.task, len(data.episodes)) != (cfg.env, cfg.demos):
+            raise ValueError(f"data: {path} no longer holds the {cfg.demos} {cfg.env} episodes this run was made with")
+        log(f"data: {len(data.episodes)} demonstrations ({data.metadata.source}) from {path}")
+        return data.episodes
+    if path.exists():
+        try:
+            episodes = task.load_demos(cfg.demos, cfg.demo_seed, path)
+        except DatasetError as err:
+            raise DatasetError(
+                f"{err}; it is a cached dataset: delete it to collect the demonstrations again"
+            ) from None
+        log(f"collect: reusing {len(episodes)} demonstrations from {path}")
+        return episodes
+    log(f"collect: {cfg.demos} expert demonstrations (seed {cfg.demo_seed}) -> {path}")
+    return task.record_demos(cfg.demos, cfg.demo_seed, path)
+
+
+def resolve_lam(cfg: RunConfig, episodes: Sequence[Episode], task: Task) -> tuple[RunConfig, dict[str, Any] | None]:
+    """`cfg` with `auto` in its λ values replaced by `choose_lam` of the run's demonstrations
+    `episodes`, and the record of that choice for results.json (the statistic, the share of
+    demonstrated steps each name has clipped at the chosen λ and at the task's own λ); `cfg`
+    and None when no λ is `auto`."""
+    if AUTO_LAM not in cfg.lams:
+        return cfg, None
+    from pst.transforms.locality import choose_lam, episode_distances
+
+    dist = episode_distances(episodes, task.layout.entities, task.layout.targets)
+    choice = choose_lam(dist)
+    lams = resolve_auto(cfg.lams, choice.lam)
+    record = {
+        **choice.to_dict(),
+        "task_lam": task.spec.default_lam,
+        "clipped_at_task_lam": {n: float(v) for n, v in zip(dist.names, dist.beyond(task.spec.default_lam))},
+    }
+    return dataclasses.replace(cfg, lams=lams, auto_lam=choice.lam), record
+
+
+def check_resumable(run_dir: Path, cfg: RunConfig) -> None:
+    """Refuse a run directory that holds a run made with another configuration than `cfg`
+    (its λ resolved: `resolve_lam`). Where it runs (device, dataset cache folder, workers) is not
+    part of a run's identity. A directory without run_config.json is a new run."""
+    path = run_dir / "run_config.json"
+    if not path.exists():
+        return
+    mine = json.loads(json.dumps(cfg.to_dict()))  # tuples as lists, as read back
+    stored = read_json(path, "run configuration", expect=dict, hint=f"delete it, or use another --out than {run_dir}")
+    where = ("device", "data_dir", "workers")
+    diff = sorted(k for k in set(stored) | set(mine) if k not in where and stored.get(k) != mine.get(k))
+    if diff:
+        raise ValueError(
+            f"out: {run_dir} holds a run with another configuration (differs in {', '.join(diff)}); use another --out"
+        )
+
+
+def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
+    """`check_resumable`, then store run_config.json in a new run directory."""
+    check_resumable(run_dir, cfg)
+    if not (run_dir / "run_config.json").exists():
+        write_json_atomic(run_dir / "run_config.json", json.loads(json.dumps(cfg.to_dict())))
+
+
+def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int, progress: bool = True):
+    """Roll out the agent of `checkpoint` on the whole evaluation set at once; `seed` drives
+    any sampling noise of the policy. Returns a `RolloutResult`."""
+    from pst.train import Agent
+
+    agent = Agent.from_checkpoint(checkpoint, device=device, seed=seed)
+    env = task.make_batch_env(sets.inits)
+    try:
+        return rollout(agent, env, task.spec.horizon, progress=progress)
+    finally:
+        env.close()
+
+
+def run(
+    cfg: RunConfig,
+    out: str | Path,
+    *,
+    task: Task | None = None,
+    command: str = "",
+    log: Log = print,
+    progress: bool = True,
+    report: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) the main job into the run directory `out`; returns the results.json payload.
+
+    Phases: collect (or reuse) the demonstrations and the evaluation sets; train every
+    (space, λ, seed); evaluate each trained policy on the whole set; write the report (unless
+    not `report`: a sweep's runs, reported together by `pst report`). `progress`: show progress
+    bars (a sweep's runs show none; the sweep has its own). A run on
+    a dataset of a task pst does not simulate (`RecordedTask`) trains and stops there: its
+    results.json lists the checkpoints and says why nothing was evaluated.
+    """
+    from tqdm.auto import tqdm
+
+    from pst.device import resolve_device
+    from pst.tasks import get_task
+    from pst.tasks.recorded import RecordedTask, dataset_task
+
+    if task is None:
+        task = dataset_task(cfg.data)[0] if cfg.data is not None else get_task(cfg.env)
+    simulated = not isinstance(task, RecordedTask)
+    if task.name != cfg.env:
+        raise ValueError(f"task: named {task.name!r}, but the run's env is {cfg.env!r}")
+    run_dir = Path(out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    episodes = collect_or_load(cfg, task, log)
+    # λ from the demonstrations alone, never from the evaluation sets; the stored
+    # configuration holds the resolved value, so a resumed run must resolve to the same.
+    cfg, lam_choice = resolve_lam(cfg, episodes, task)
+    if lam_choice is not None:
+        log(f"lam: auto -> {lam_choice['lam']:g}: {lam_choice['rule']} (the task's λ: {lam_choice['task_lam']:g})")
+    _check_resumable(run_dir, cfg)
+    if simulated:
+        sets = load_or_make_eval_sets(run_dir / "eval_sets.npz", task, cfg.eval_id, cfg.eval_ood, cfg.eval_seed)
+        ood_distance = np.asarray(task.ood_distance(sets.inits), dtype=np.float64)
+    timings["collect"] = time.perf_counter() - t0
+
+    jobs = [(space, lam, seed, cfg.tag(space, lam)) for space, lam, seed in cfg.jobs()]
+
+    def eval_path(tag: str, seed: int) -> Path:
+        return run_dir / "eval" / f"{tag}-seed{seed}.json"
+
+    def train_dir(tag: str, seed: int) -> Path:
+        return run_dir / "train" / tag / f"seed{seed}"
+
+    t0 = time.perf_counter()
+    todo = [j for j in jobs if not eval_path(j[3], j[2]).exists()]
+    trainings = [
+        TrainJob(
+            tag,
+            seed,
+            task.problem_space(kind, lam, cfg.train.policy.history, cfg.train.policy.chunk),
+            train_dir(tag, seed),
+        )
+        for kind, lam, seed, tag in todo
+    ]
+    workers = 1 if resolve_device(cfg.device).type == "cuda" else cfg.workers
+    checkpoints = train_all(
+        cfg.train, episodes, trainings, device=cfg.device, workers=workers, log=log, progress=progress
+    )
+    timings["train"] = time.perf_counter() - t0
+    if not simulated:
+        return _trained_only(cfg, run_dir, task, checkpoints, lam_choice, command, timings, log)
+
+    t0 = time.perf_counter()
+    for space_kind, lam, seed, tag in tqdm(
+        todo, desc="evaluate", unit="policy", dynamic_ncols=True, disable=not progress
+    ):
+        result = evaluate_checkpoint(
+            checkpoints[(tag, seed)], task, sets, cfg.device, seed=cfg.eval_seed + seed, progress=progress
+        )
+        records = episode_records(result, sets, ood_distance, space=space_kind, lam=lam, policy=cfg.policy, seed=seed)
+        write_json_atomic(
+            eval_path(tag, seed),
+            {"space": space_kind, "lam": lam, "seed": seed, "rollout_s": result.seconds, "episodes": records},
+        )
+    timings["evaluate"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    records = [r for _, _, seed, tag in jobs for r in json.loads(eval_path(tag, seed).read_text())["episodes"]]
+    results: dict[str, Any] = {
+        "command": command,
+        "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
+        "seeds": list(cfg.seeds),
+        "versions": versions(),
+        "eval_sets": {"file": "eval_sets.npz", "seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
+        "dataset": str(dataset_path(cfg)),
+        **({"lam_choice": lam_choice} if lam_choice is not None else {}),
+        "summary": summary(records),
+        "timings": timings,
+        "timings_note": "wall seconds per phase of the invocation that wrote this file; "
+        "a resumed run counts only what it did",
+        "episodes": records,
+    }
+    if report:
+        results["figures"] = write_report(run_dir, results, task)
+        timings["report"] = time.perf_counter() - t0
+    write_json_atomic(run_dir / "results.json", results)
+    return results
+
+
+def _trained_only(
+    cfg: RunConfig,
+    run_dir: Path,
+    task: Task,
+    checkpoints: dict[tuple[str, int], Path],
+    lam_choice: dict[str, Any] | None,
+    command: str,
+    timings: dict[str, float],
+    log,
+) -> dict[str, Any]:
+    """results.json of a run that cannot be evaluated: the trainings and why there is no evaluation."""
+    from pst.tasks import TASK_NAMES
+
+    reason = (
+        f"evaluation skipped: the dataset's task {task.name!r} is not a simulated task pst knows "
+        f"({', '.join(TASK_NAMES)}); run the checkpoints on the robot (pst serve, pst.deploy.PolicyRunner)"
+    )
+    log(reason)
+    trainings = []
+    for (tag, seed), path in sorted(checkpoints.items()):
+        run = json.loads((path.parent / "run.json").read_text())
+        losses = run["losses"]
+        trainings.append(
+            {"tag": tag, "seed": seed, "checkpoint": str(path.relative_to(run_dir)), "final_loss": losses[-1]}
+        )
+    results: dict[str, Any] = {
+        "command": command,
+        "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
+        "seeds": list(cfg.seeds),
+        "versions": versions(),
+        "dataset": str(dataset_path(cfg)),
+        **({"lam_choice": lam_choice} if lam_choice is not None else {}),
+        "lam": task.spec.default_lam,
+        "evaluation": reason,
+        "trainings": trainings,
+        "timings": timings,
+    }
+    write_json_atomic(run_dir / "results.json", results)
+    return results
+
+
+def summary_screen(results: dict[str, Any], run_dir: str | Path) -> str:
+    """A one-screen summary: ID and OOD mean final reward (± std across seeds) per space; for
+    a run without evaluation, its checkpoints and final losses."""
+    if "summary" not in results:
+        lines = [f"{results['config']['policy']} on {results['config']['env']}: {results['evaluation']}"]
+        lines += [
+            f"  {t['tag']} seed {t['seed']}: final loss {t['final_loss']:.4g}, {t['checkpoint']}"
+            for t in results["trainings"]
+        ]
+        lines.append(f"results: {Path(run_dir) / 'results.json'}")
+        return "\n".join(lines)
+    rows = results["summary"]
+    width = max(len(r["label"]) for r in rows) + 2
+    lines = [
+        f"{results['config']['policy']} on {results['config']['env']}: final reward, mean ± std over seeds",
+        f"{'space':<{width}}{'seeds':>6}  {'ID':>18}  {'OOD':>18}  {'OOD success':>12}",
+    ]
+    digits = reward_digits(rows)
+    for r in rows:
+        cells = []
+        for split in ("id", "ood"):
+            s = r[split]["final_reward"]
+            text = "n/a" if s["mean"] is None else f"{s['mean']:.{digits}f}"
+            cells.append(text if s["std"] is None else f"{text} ± {s['std']:.{digits}f}")
+        succ = r["ood"]["success"]["mean"]
+        lines.append(f"{r['label']:<{width}}{len(r['seeds']):>6}  {cells[0]:>18}  {cells[1]:>18}  {succ:>12.2f}")
+    choice = results.get("lam_choice")
+    if choice:
+        lines.append(
+            f"T2's λ = {choice['lam']:g} from the demonstrations (--lam auto); " f"the task's λ: {choice['task_lam']:g}"
+        )
+    lines.append(f"report: {Path(run_dir) / 'report.md'}")
+    return "\n".join(lines)
