@@ -1,6 +1,8 @@
-"""LeRobotDataset v2.1 export and import (`pst.data.lerobot`, `pst export/import lerobot`): the
-folder has LeRobot's layout and columns, and a round trip gives back every episode and step
-bit for bit, metadata included; a LeRobot dataset that pst did not write imports by its names."""
+"""LeRobotDataset export (v3.0) and import (v3.0, v2.x) (`pst.data.lerobot`, `pst export/import
+lerobot`): the folder has LeRobot's layout and columns, a round trip gives back every episode and
+step bit for bit, metadata included, and a LeRobot dataset that pst did not write imports by its
+names. tests/lerobot/ checks the same against the real LeRobot; tests/test_lerobot_refusals.py
+what a damaged or inconsistent folder gets."""
 
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from pst.cli import main
 from pst.data.dataset import Layout, read_dataset, write_dataset
 from pst.data.episode import Episode
 from pst.data.lerobot import LeRobotFormatError, export_lerobot, import_lerobot
+from pst.data.lerobot._common import state_names as state_names_of
 from pst.transforms.observation import Observation
 
 SE3 = Layout(
@@ -79,14 +82,22 @@ def test_round_trip_is_exact(tmp_path):
     _assert_same(import_lerobot(tmp_path / "lerobot"), data)
 
 
-def test_export_has_lerobots_v21_layout(tmp_path):
+def test_export_has_lerobots_v30_layout(tmp_path):
     source = tmp_path / "arm.mcap"
     episodes = _episodes(SE3, lengths=(4, 3))
     _write(source, SE3, episodes)
     out = export_lerobot(source, tmp_path / "lerobot")
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file()) == [
+        "data/chunk-000/file-000.parquet",
+        "meta/episodes/chunk-000/file-000.parquet",
+        "meta/info.json",
+        "meta/stats.json",
+        "meta/tasks.parquet",
+    ]
     info = json.loads((out / "meta/info.json").read_text())
-    assert info["codebase_version"] == "v2.1" and info["fps"] == 80
+    assert info["codebase_version"] == "v3.0" and info["fps"] == 80
     assert (info["total_episodes"], info["total_frames"], info["total_tasks"]) == (2, 7, 1)
+    assert info["data_path"] == "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
     features = info["features"]
     assert features["observation.state"]["names"] == [
         "ee.x",
@@ -98,18 +109,93 @@ def test_export_has_lerobots_v21_layout(tmp_path):
         "ee.qz",
         "gripper",
     ]
+    assert features["observation.state"]["pst"]["source"] == "teleop"
     assert features["observation.environment_state"]["shape"] == [2 * 7 + 3]
     assert features["observation.environment_state"]["names"][7:10] == ["peg.x", "peg.y", "peg.z"]
     assert features["observation.environment_state"]["names"][-3:] == ["goal.x", "goal.y", "goal.z"]
-    assert [json.loads(line)["length"] for line in (out / "meta/episodes.jsonl").read_text().splitlines()] == [4, 3]
-    assert json.loads((out / "meta/tasks.jsonl").read_text()) == {"task_index": 0, "task": "real-arm"}
-    stats = [json.loads(line) for line in (out / "meta/episodes_stats.jsonl").read_text().splitlines()]
-    assert stats[1]["stats"]["action"]["max"] == episodes[1].actions.max(axis=0).tolist()
-    table = pq.read_table(out / "data/chunk-000/episode_000001.parquet")
-    assert table.column("index").to_pylist() == [4, 5, 6] and table.column("frame_index").to_pylist() == [0, 1, 2]
-    assert table.column("next.done").to_pylist() == [False, False, True]
+    meta = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").to_pylist()
+    assert [(m["episode_index"], m["length"], m["dataset_from_index"], m["dataset_to_index"]) for m in meta] == [
+        (0, 4, 0, 4),
+        (1, 3, 4, 7),
+    ]
+    assert meta[1]["stats/action/max"] == episodes[1].actions.max(axis=0).tolist()
+    assert meta[1]["pst/success"] is False and json.loads(meta[1]["pst/meta"]) == {"index": 1}
+    tasks = pq.read_table(out / "meta/tasks.parquet")
+    assert tasks.to_pylist() == [{"task_index": 0, "task": "real-arm"}]
+    assert json.loads(tasks.schema.metadata[b"pandas"])["index_columns"] == ["task"]
+    stats = json.loads((out / "meta/stats.json").read_text())
+    assert stats["action"]["count"] == [7] and set(stats["action"]) >= {"q01", "q50", "q99"}
+    path = out / "data/chunk-000/file-000.parquet"
+    assert pq.ParquetFile(path).metadata.num_row_groups == 2  # one per episode, as LeRobot writes them
+    table = pq.read_table(path)
+    assert table.column("index").to_pylist() == list(range(7))
+    assert table.column("frame_index").to_pylist() == [0, 1, 2, 3, 0, 1, 2]
+    assert table.column("next.done").to_pylist() == [False, False, False, True, False, False, True]
+    assert table.column("next.success").to_pylist() == [False, False, False, True, False, False, False]
     assert table.schema.field("action").type == pa.list_(pa.float64(), 4)
-    np.testing.assert_allclose(table.column("timestamp").to_numpy(), [0.0, 0.0125, 0.025])
+    np.testing.assert_allclose(table.column("timestamp").to_numpy()[4:], [0.0, 0.0125, 0.025])
+
+
+def _write_v21(folder, data) -> None:
+    """A folder as pst's v2.1 export wrote it (one parquet file per episode, pst's record in
+    info.json, init/success/meta on the episode lines)."""
+    m, layout = data.metadata, data.metadata.layout
+    state_names, env_names = state_names_of(layout)
+    features = {
+        "observation.state": {"dtype": "float64", "shape": [len(state_names)], "names": state_names},
+        "observation.environment_state": {"dtype": "float64", "shape": [len(env_names)], "names": env_names},
+        "action": {"dtype": "float64", "shape": [len(layout.actions)], "names": list(layout.actions)},
+        "next.reward": {"dtype": "float64", "shape": [1], "names": None},
+        "frame_index": {"dtype": "int64", "shape": [1], "names": None},
+    }
+    pst = {k: getattr(m, k) for k in ("task", "params", "seed", "source", "pst_version")}
+    pst.update(dt=layout.dt, actions=list(layout.actions), init=list(layout.init))
+    info = {
+        "codebase_version": "v2.1",
+        "fps": round(1 / layout.dt),
+        "total_episodes": len(data.episodes),
+        "total_frames": sum(len(e) for e in data.episodes),
+        "chunks_size": 1000,
+        "data_path": "data/chunk-{episode_chunk:03d}/episode_{episode_index:06d}.parquet",
+        "features": features,
+        "pst": pst,
+    }
+    (folder / "meta").mkdir(parents=True)
+    (folder / "data/chunk-000").mkdir(parents=True)
+    (folder / "meta/info.json").write_text(json.dumps(info))
+    lines = []
+    for i, e in enumerate(data.episodes):
+        T = len(e)
+        line = {"episode_index": i, "tasks": [m.task], "length": T, "init": e.init.tolist(), "success": e.success}
+        lines.append(json.dumps({**line, "meta": e.meta}))
+        o = e.obs
+        table = pa.table(
+            {
+                "observation.state": _fixed(np.concatenate([o.ee, o.extras], 1)),
+                "observation.environment_state": _fixed(
+                    np.concatenate([o.entities.reshape(T, -1), o.targets.reshape(T, -1)], 1)
+                ),
+                "action": _fixed(e.actions),
+                "next.reward": pa.array(e.rewards),
+                "frame_index": pa.array(np.arange(T)),
+                "episode_index": pa.array(np.full(T, i)),
+            }
+        )
+        pq.write_table(table, folder / f"data/chunk-000/episode_{i:06d}.parquet")
+    (folder / "meta/episodes.jsonl").write_text("\n".join(lines) + "\n")
+    (folder / "meta/tasks.jsonl").write_text(json.dumps({"task_index": 0, "task": m.task}) + "\n")
+
+
+def _fixed(values: np.ndarray) -> pa.Array:
+    return pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), values.shape[1])
+
+
+def test_a_v21_folder_pst_exported_still_imports_exactly(tmp_path):
+    source = tmp_path / "arm.mcap"
+    _write(source, SE3, _episodes(SE3))
+    data = read_dataset(source)
+    _write_v21(tmp_path / "v21", data)
+    _assert_same(import_lerobot(tmp_path / "v21"), data)
 
 
 def test_cli_round_trip(tmp_path, capsys):
@@ -188,8 +274,8 @@ def test_a_foreign_lerobot_dataset_imports_by_its_names(tmp_path):
     "edit, message",
     [
         (
-            lambda info: info.update(codebase_version="v3.0"),
-            "codebase_version 'v3.0'; pst reads LeRobotDataset v2.0 and v2.1",
+            lambda info: info.update(codebase_version="v1.6"),
+            "codebase_version 'v1.6'; pst reads LeRobotDataset v3.0 .* and v2.0/v2.1",
         ),
         (lambda info: info["features"]["observation.state"].update(names=["motors"]), "must start with the EE pose"),
         (lambda info: info["features"]["observation.state"].update(names=None), "has no list of names"),
@@ -211,9 +297,9 @@ def test_a_short_parquet_file_is_refused(tmp_path):
     layout = Layout(pose="SE2", entities=(), targets=(), extras=(), actions=("x", "y"), init=(), dt=0.1)
     _write(tmp_path / "d.mcap", layout, _episodes(layout, lengths=(3,)))
     out = export_lerobot(tmp_path / "d.mcap", tmp_path / "lr")
-    path = out / "data/chunk-000/episode_000000.parquet"
+    path = out / "data/chunk-000/file-000.parquet"
     pq.write_table(pq.read_table(path).slice(0, 2), path)
-    with pytest.raises(LeRobotFormatError, match="2 rows, but episodes.jsonl says 3"):
+    with pytest.raises(LeRobotFormatError, match="2 rows, but the episodes metadata puts 3 steps"):
         import_lerobot(out)
 
 

@@ -34,7 +34,6 @@ the writer stored them; every refusal is a `LeRobotFormatError` naming the file.
 from __future__ import annotations
 
 import os
-import shutil
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -53,6 +52,7 @@ from pst.data.lerobot._common import (
     make_layout,
     read_json,
 )
+from pst.fileio import atomic_folder
 
 __all__ = ["COLUMNS", "CODEBASE_VERSION", "READ_VERSIONS", "LeRobotFormatError", "export_lerobot", "import_lerobot"]
 
@@ -62,28 +62,12 @@ READ_VERSIONS = ("v3.0", "v2.1", "v2.0")
 """The versions read."""
 
 
-def _fsync_tree(root: Path) -> None:
-    """Flush every file and folder under `root` to disk, leaves first."""
-    for folder, _, files in os.walk(root, topdown=False):
-        for name in files:
-            with open(os.path.join(folder, name), "rb") as f:
-                os.fsync(f.fileno())
-        _fsync_dir(Path(folder))
-
-
-def _fsync_dir(folder: Path) -> None:
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def export_lerobot(dataset: str | os.PathLike[str] | Dataset, out_dir: str | os.PathLike[str]) -> Path:
     """Write a pst dataset (a path or a read `Dataset`) as a LeRobotDataset v3.0 folder `out_dir`.
 
     `out_dir` must not exist or be empty. The folder is built beside it, synced to disk and
-    renamed into place, so a failure or a crash leaves no half-written dataset. Returns `out_dir`.
+    renamed into place (`pst.fileio.atomic_folder`), so a failure or a crash leaves no
+    half-written dataset. Returns `out_dir`.
     """
     data = dataset if isinstance(dataset, Dataset) else read_dataset(dataset)
     out_dir = Path(out_dir)
@@ -91,18 +75,9 @@ def export_lerobot(dataset: str | os.PathLike[str] | Dataset, out_dir: str | os.
         raise ValueError(f"DIR: {out_dir} exists and is not an empty folder; choose a new one")
     if not data.episodes:
         raise ValueError("dataset: holds no episodes; LeRobot datasets need at least one")
-    tmp = out_dir.with_name(f".{out_dir.name}.{os.getpid()}.tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
-        (tmp / "meta").mkdir(parents=True)
+    with atomic_folder(out_dir) as tmp:
+        (tmp / "meta").mkdir()
         v3.write(data, tmp)
-        _fsync_tree(tmp)
-        if out_dir.exists():
-            out_dir.rmdir()
-        os.replace(tmp, out_dir)
-        _fsync_dir(out_dir.parent)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
     return out_dir
 
 
@@ -124,7 +99,7 @@ def import_lerobot(folder: str | os.PathLike[str], columns: Mapping[str, str] | 
         raise LeRobotFormatError(f"DIR: {folder} is not a folder")
     info_path = folder / "meta/info.json"
     where = str(info_path)
-    info = read_json(info_path, dict)
+    info = read_json(info_path)
     version = info.get("codebase_version")
     if version not in READ_VERSIONS:
         raise LeRobotFormatError(

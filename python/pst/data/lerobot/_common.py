@@ -50,16 +50,19 @@ def columns_of(columns: Mapping[str, str] | None) -> dict[str, str]:
     return {c: given.get(c, c) for c in COLUMNS}
 
 
-def read_json(path: Path, expect: type) -> Any:
-    """The JSON document at `path`, which must be a `expect` (dict or list)."""
+_JSON_NAMES = {list: "array", str: "string", int: "number", float: "number", bool: "boolean", type(None): "null"}
+
+
+def read_json(path: Path) -> dict[str, Any]:
+    """The JSON object at `path`."""
     try:
         value = json.loads(path.read_bytes())
     except FileNotFoundError:
         raise LeRobotFormatError(f"{path}: missing; not a LeRobotDataset folder") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as err:
         raise LeRobotFormatError(f"{path}: not JSON ({err})") from None
-    if not isinstance(value, expect):
-        raise LeRobotFormatError(f"{path}: a JSON {type(value).__name__} where an {expect.__name__} belongs")
+    if not isinstance(value, dict):
+        raise LeRobotFormatError(f"{path}: a JSON {_JSON_NAMES[type(value)]} where an object belongs")
     return value
 
 

@@ -46,7 +46,7 @@ def read_jsonl(path: Path) -> list[dict[str, Any]]:
             except json.JSONDecodeError as err:
                 raise LeRobotFormatError(f"{path}:{number}: not JSON ({err})") from None
             if not isinstance(value, dict):
-                raise LeRobotFormatError(f"{path}:{number}: a JSON {type(value).__name__} where an object belongs")
+                raise LeRobotFormatError(f"{path}:{number}: not a JSON object")
             lines.append(value)
     return lines
 
@@ -75,7 +75,7 @@ def read_episodes(folder: Path, info: dict[str, Any], layout, features, col, whe
     total = count(info, "total_episodes", where, default=len(lines))
     if indices != list(range(total)):
         raise LeRobotFormatError(
-            f"{path}: holds episode indices {_span(indices)}, but info.json says {total} episodes (0..{total - 1}); "
+            f"{path}: holds episode indices {_span(indices)}, but {where} says {total} episodes (0..{total - 1}); "
             "a line is missing or repeated"
         )
     data_path = get(info, "data_path", str, where, DATA_PATH)

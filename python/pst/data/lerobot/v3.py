@@ -295,12 +295,12 @@ def read_episodes(folder: Path, info: dict[str, Any], layout, features, col, whe
     if indices != list(range(total)):
         raise LeRobotFormatError(
             f"{folder / 'meta/episodes'}: holds episode indices {indices[:8]}{' ...' if len(indices) > 8 else ''} "
-            f"({len(indices)}), but info.json says {total} episodes (0..{total - 1}); a row is missing or repeated"
+            f"({len(indices)}), but {where} says {total} episodes (0..{total - 1}); a row is missing or repeated"
         )
     total_frames = count(info, "total_frames", where)
     if sum(row["length"] for _, row in rows) != total_frames:
         raise LeRobotFormatError(
-            f"{where}: total_frames is {total_frames}, but the episodes metadata's lengths sum to "
+            f"{where}: total_frames is {total_frames}, but the lengths in {folder / 'meta/episodes'} sum to "
             f"{sum(row['length'] for _, row in rows)}"
         )
     data_path = get(info, "data_path", str, where)
