@@ -14,7 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("lerobot", reason="needs lerobot (Python >= 3.12): make lerobot-env && make test-lerobot")
+# A submodule: `import lerobot` alone finds this folder (tests/ is on sys.path) as a namespace package.
+pytest.importorskip(
+    "lerobot.datasets.lerobot_dataset", reason="needs lerobot (Python >= 3.12): make lerobot-env && make test-lerobot"
+)
 
 import pyarrow as pa  # noqa: E402
 from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402

@@ -1,6 +1,6 @@
 """The `pst import` and `pst export` commands: other formats into pst datasets and out of them.
 
-    pst export lerobot DATASET.mcap DIR          a LeRobotDataset v2.1 folder (pst.data.lerobot)
+    pst export lerobot DATASET.mcap DIR          a LeRobotDataset v3.0 folder (pst.data.lerobot)
     pst import lerobot DIR --out DATASET.mcap [--column FEATURE=NAME ...]
     pst import rosbag BAG --ee TOPIC [--entity NAME=TOPIC] ... --rate HZ --out DATASET.mcap   (pst.data.rosbag)
 
@@ -31,10 +31,11 @@ def add_export_command(subparsers: argparse._SubParsersAction) -> None:
     formats = p.add_subparsers(title="formats", metavar="FORMAT", required=True, help="the format to write")
     lerobot = formats.add_parser(
         "lerobot",
-        help="a LeRobotDataset v2.1 folder (parquet episodes, meta/info.json; state only)",
-        description="Write the dataset as a LeRobotDataset v2.1 folder: data/chunk-000/episode_000000.parquet, "
-        "meta/info.json, meta/episodes.jsonl, meta/tasks.jsonl, meta/episodes_stats.jsonl. Floats stay float64, "
-        "and pst's layout travels in info.json, so `pst import lerobot` gives the dataset back exactly.",
+        help="a LeRobotDataset v3.0 folder, as LeRobot 0.4+ reads it (parquet, meta/info.json; state only)",
+        description="Write the dataset as a LeRobotDataset v3.0 folder: data/chunk-000/file-000.parquet, "
+        "meta/info.json, meta/tasks.parquet, meta/episodes/chunk-000/file-000.parquet, meta/stats.json. LeRobot "
+        "loads it as it is; floats stay float64 and pst's layout travels in info.json, so `pst import lerobot` "
+        "gives the dataset back exactly.",
     )
     lerobot.add_argument("dataset", type=Path, help="the pst dataset (.mcap)")
     lerobot.add_argument("dir", type=Path, metavar="DIR", help="the folder to create (must not exist, or be empty)")
@@ -63,8 +64,9 @@ def add_import_command(subparsers: argparse._SubParsersAction) -> None:
     formats = p.add_subparsers(title="formats", metavar="FORMAT", required=True, help="the format to read")
     lerobot = formats.add_parser(
         "lerobot",
-        help="a LeRobotDataset v2.0/v2.1 folder (state only)",
-        description="Read a LeRobotDataset v2.0/v2.1 folder into a pst dataset. A folder pst exported comes back "
+        help="a LeRobotDataset v3.0 or v2.0/v2.1 folder (state only)",
+        description="Read a LeRobotDataset v3.0 (LeRobot 0.4+) or v2.0/v2.1 folder into a pst dataset, checking its "
+        "metadata against its data and its parquet page checksums. A folder pst exported comes back "
         "exactly; another one needs its observation.state names in pst's form (ee.x, ee.y, ...; docs/DATASETS.md).",
     )
     lerobot.add_argument("dir", type=Path, metavar="DIR", help="the LeRobotDataset folder")
