@@ -109,7 +109,10 @@ def test_a_dataset_lerobots_api_writes_imports_and_trains(tmp_path):
     done = subprocess.run(train, capture_output=True, text=True, timeout=600, env={**os.environ, "PYTHONWARNINGS": ""})
     assert done.returncode == 0, done.stderr[-3000:]
     results = json.loads((tmp_path / "run/results.json").read_text())
-    assert "T2" in json.dumps(results)
+    (training,) = results["trainings"]
+    assert (training["tag"], training["seed"]) == ("T2", 0) and np.isfinite(training["final_loss"])
+    assert (tmp_path / "run" / training["checkpoint"]).is_file()
+    assert results["evaluation"].startswith("evaluation skipped")  # "push the T" is no task pst simulates
 
 
 def test_a_pst_export_loads_in_lerobot_without_conversion(tmp_path):
