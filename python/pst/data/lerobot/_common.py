@@ -155,7 +155,14 @@ def layout_of_names(
     return pose, tuple(entities), tuple(targets), extras
 
 
-def make_layout(pst: Mapping[str, Any], names: tuple, features: dict[str, Any], fps: float, col, where: str) -> Layout:
+def make_layout(
+    pst: Mapping[str, Any],
+    names: tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...]],
+    features: dict[str, Any],
+    fps: float,
+    col: dict[str, str],
+    where: str,
+) -> Layout:
     """The `Layout` of a folder: from the state names, with pst's own record (`pst`, empty for a
     folder pst did not write) supplying what names cannot (exact `dt`, init names)."""
     pose, entities, targets, extras = names

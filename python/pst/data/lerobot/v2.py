@@ -17,6 +17,7 @@ from typing import Any
 
 import pyarrow as pa
 
+from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.data.lerobot._common import (
     PST_KEY,
@@ -63,7 +64,9 @@ def first_task(folder: Path) -> str | None:
     return tasks.get(0)
 
 
-def read_episodes(folder: Path, info: dict[str, Any], layout, features, col, where: str) -> list[Episode]:
+def read_episodes(
+    folder: Path, info: dict[str, Any], layout: Layout, features: dict[str, Any], col: dict[str, str], where: str
+) -> list[Episode]:
     """The episodes of a v2.x folder, checked against episodes.jsonl and info.json's totals."""
     path = folder / "meta/episodes.jsonl"
     lines = read_jsonl(path)

@@ -21,7 +21,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pst.data.dataset import Dataset
+from pst.data.dataset import Dataset, Layout
 from pst.data.episode import Episode
 from pst.data.lerobot._common import (
     ACTION,
@@ -274,7 +274,9 @@ def _episode_rows(folder: Path) -> list[tuple[str, dict[str, Any]]]:
     return rows
 
 
-def read_episodes(folder: Path, info: dict[str, Any], layout, features, col, where: str) -> list[Episode]:
+def read_episodes(
+    folder: Path, info: dict[str, Any], layout: Layout, features: dict[str, Any], col: dict[str, str], where: str
+) -> list[Episode]:
     """The episodes of a v3.0 folder, checked against its episodes metadata and info.json's totals."""
     rows = _episode_rows(folder)
     for at, row in rows:
@@ -322,9 +324,13 @@ def read_episodes(folder: Path, info: dict[str, Any], layout, features, col, whe
                 f"{path}: {len(table)} rows, but the episodes metadata puts "
                 f"{sum(row['length'] for _, row in members)} steps of {len(members)} episodes in it"
             )
+        # Each episode's rows through one stable sort, not a scan of the whole file per episode.
+        order = np.argsort(owner, kind="stable")
+        grouped = owner[order]
         for at, row in members:
             index = row["episode_index"]
-            rows_of = table.filter(pa.array(owner == index))
+            lo, hi = np.searchsorted(grouped, index, "left"), np.searchsorted(grouped, index, "right")
+            rows_of = table.take(order[lo:hi])
             if len(rows_of) != row["length"]:
                 raise LeRobotFormatError(
                     f"{path}: episode {index} has {len(rows_of)} rows, but {at} says {row['length']}"
