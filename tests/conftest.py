@@ -27,3 +27,50 @@ def train_py(tmp_path: Path) -> Callable[..., tuple[Path, str]]:
         return out, done.stdout
 
     return run
+
+
+def _tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory, policy) -> str:
+    """A policy trained 2 epochs on 2 rust-pusht demos in T2: seconds on a CPU, enough to act."""
+    import torch
+    from pst.tasks import get_task
+    from pst.train import TrainConfig, train
+
+    pusht = get_task("rust-pusht")
+    space = pusht.problem_space("T2", None, policy.history, policy.chunk)
+    out = tmp_path_factory.mktemp(policy.type)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # tiny networks: a second thread only waits on a loaded machine
+    try:
+        config = TrainConfig(policy=policy, epochs=2, batch_size=64)
+        result = train(config, pusht.collect_demos(2, 0), space, out, seed=0, progress=False)
+    finally:
+        torch.set_num_threads(threads)
+    return str(result.checkpoint)
+
+
+@pytest.fixture(scope="session")
+def mlp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """A tiny MLP checkpoint (`last.pt`) for the deployment tests."""
+    from pst.policies.config import MLPConfig
+
+    # A history and a chunk, so that the observation history and the action queue both matter.
+    config = MLPConfig(hidden_layers=2, hidden_dim=32, history=2, chunk=5, n_action_steps=3)
+    return _tiny_checkpoint(tmp_path_factory, config)
+
+
+@pytest.fixture(scope="session")
+def dp_checkpoint(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """A tiny Diffusion Policy checkpoint (DDIM 3 steps) for the deployment tests."""
+    from pst.policies.config import DiffusionConfig
+
+    config = DiffusionConfig(
+        n_layers=1,
+        d_model=16,
+        n_heads=2,
+        chunk=6,
+        n_action_steps=4,
+        num_train_timesteps=10,
+        sampler="ddim",
+        num_inference_steps=3,
+    )
+    return _tiny_checkpoint(tmp_path_factory, config)

@@ -19,9 +19,8 @@ import torch
 from pst.cli import main
 from pst.deploy import PolicyRunner, RemotePolicy, check_observation, serve
 from pst.eval.rollout import rollout
-from pst.policies.config import DiffusionConfig, MLPConfig
 from pst.tasks import get_task
-from pst.train import Agent, TrainConfig, train
+from pst.train import Agent
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
 
@@ -41,40 +40,6 @@ def _one_thread():
 @pytest.fixture(scope="module")
 def pusht():
     return get_task("rust-pusht")
-
-
-@pytest.fixture(scope="module")
-def demos(pusht):
-    return pusht.collect_demos(2, 0)
-
-
-def _checkpoint(tmp_path_factory, pusht, demos, policy) -> str:
-    space = pusht.problem_space("T2", None, policy.history, policy.chunk)
-    out = tmp_path_factory.mktemp(policy.type)
-    result = train(TrainConfig(policy=policy, epochs=2, batch_size=64), demos, space, out, seed=0, progress=False)
-    return str(result.checkpoint)
-
-
-@pytest.fixture(scope="module")
-def mlp_checkpoint(tmp_path_factory, pusht, demos):
-    # A history and a chunk, so that the observation history and the action queue both matter.
-    config = MLPConfig(hidden_layers=2, hidden_dim=32, history=2, chunk=5, n_action_steps=3)
-    return _checkpoint(tmp_path_factory, pusht, demos, config)
-
-
-@pytest.fixture(scope="module")
-def dp_checkpoint(tmp_path_factory, pusht, demos):
-    config = DiffusionConfig(
-        n_layers=1,
-        d_model=16,
-        n_heads=2,
-        chunk=6,
-        n_action_steps=4,
-        num_train_timesteps=10,
-        sampler="ddim",
-        num_inference_steps=3,
-    )
-    return _checkpoint(tmp_path_factory, pusht, demos, config)
 
 
 class RecordingEnv:

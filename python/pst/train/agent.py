@@ -107,6 +107,15 @@ class Agent:
         """Restart the sampling noise from `seed`, so that an evaluation repeats exactly."""
         self._generator.manual_seed(self.seed)
 
+    def noise_state(self) -> torch.Tensor:
+        """A copy of the sampling noise's state: `set_noise_state` with it undoes the noise an
+        `act` drew, for a caller that refuses that act's result (`pst.deploy.PolicyRunner`)."""
+        return self._generator.get_state()
+
+    def set_noise_state(self, state: torch.Tensor) -> None:
+        """Put back a state from `noise_state`."""
+        self._generator.set_state(state)
+
     def act(self, obs_history: Observation) -> np.ndarray:
         """World-frame actions `(B, n_action_steps, D_a)` (float64) for `obs_history`, an
         `Observation` with leading shape `(B, T_X)` (the last step the current one)."""
