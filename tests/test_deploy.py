@@ -7,17 +7,16 @@ from __future__ import annotations
 
 import os
 import signal
-import socket
 import subprocess
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from policy_server import free_port, running_server
 from pst.cli import main
-from pst.deploy import PolicyRunner, RemotePolicy, check_observation, serve
+from pst.deploy import PolicyRunner, RemotePolicy, check_observation
 from pst.eval.rollout import rollout
 from pst.tasks import get_task
 from pst.train import Agent
@@ -163,39 +162,22 @@ def test_se3_quaternions_must_be_unit():
         check_observation({"ee": pose, "entities": {"cube": pose[:3] + [2.0, 0.0, 0.0, 0.0]}}, space)
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def test_serve_answers_a_remote_policy_with_the_in_process_actions(mlp_checkpoint, pusht):
     inits = pusht.sample_initial_states("id", 1, 3)
     expected = _runner_actions(PolicyRunner(mlp_checkpoint, device="cpu"), pusht, inits)
-    address = f"tcp://127.0.0.1:{_free_port()}"
-    stop, ready = threading.Event(), threading.Event()
-    server = threading.Thread(
-        target=serve, args=(PolicyRunner(mlp_checkpoint, device="cpu"), address), kwargs={"stop": stop, "ready": ready}
-    )
-    server.start()
-    try:
-        assert ready.wait(10)
-        with RemotePolicy(address, timeout_s=10) as remote:
+    with running_server(PolicyRunner(mlp_checkpoint, device="cpu")) as server:
+        with RemotePolicy(server.address, timeout_s=10) as remote:
             assert remote.info["entities"] == ["block"] and remote.info["action_dim"] == 2
             np.testing.assert_array_equal(_runner_actions(remote, pusht, inits), expected)
             with pytest.raises(ValueError, match=r"observation.entities: .*missing \['block'\]"):
                 remote.act({"ee": [1.0, 2.0, 0.0], "targets": {"goal": [750.0, 750.0]}})
             # The server goes on after a refusal.
             assert remote.act(_good()).shape == (2,)
-    finally:
-        stop.set()
-        server.join(10)
-    assert not server.is_alive()
 
 
 def test_remote_policy_times_out_without_a_server():
     with pytest.raises(TimeoutError, match="no reply within 0.2 s"):
-        RemotePolicy(f"tcp://127.0.0.1:{_free_port()}", timeout_s=0.2)
+        RemotePolicy(f"tcp://127.0.0.1:{free_port()}", timeout_s=0.2)
 
 
 def test_pst_serve_refuses_bad_arguments_in_one_line(tmp_path, capsys):
@@ -210,7 +192,7 @@ def test_pst_serve_refuses_bad_arguments_in_one_line(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_pst_serve_command_answers_and_stops_on_ctrl_c(mlp_checkpoint):
-    address = f"tcp://127.0.0.1:{_free_port()}"
+    address = f"tcp://127.0.0.1:{free_port()}"
     env = {**os.environ, "PYTHONPATH": str(ROOT / "python")}
     command = [
         sys.executable,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import stat
 import threading
 import time
@@ -104,6 +105,18 @@ def test_dealer_envelopes_are_dropped_or_answered_and_the_server_goes_on(server)
     reply = _exchange(server.address, [b"", b'{"op": "info"}'], zmq.DEALER)
     assert reply is not None and json.loads(reply[1])["ok"] is True
     _still_serves(server.address)
+
+
+def test_raw_tcp_garbage_never_takes_the_next_clients_replies(server):
+    # Bytes that are not a ZMTP greeting pass as a ZMTP/1.0 peer's frames; libzmq's REP socket
+    # kept such a peer's half-read envelope and sent the next clients' replies to it.
+    rng = np.random.default_rng(0)
+    host, port = server.address.removeprefix("tcp://").rsplit(":", 1)
+    for _ in range(30):
+        digits = "".join(map(str, rng.integers(0, 10, 400))).encode()
+        with socket.create_connection((host, int(port)), timeout=10) as raw:
+            raw.sendall(digits + json.dumps({"op": "act", "observation": _observation()}).encode())
+        assert _ask(server.address, {"op": "info"}, timeout_ms=5_000)["ok"] is True
 
 
 # ---- exposure: size limit, bounded errors -----------------------------------------------

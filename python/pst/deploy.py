@@ -152,6 +152,8 @@ def _checked_field(name: str, value: Any, shape: tuple[int, ...], meaning: str) 
     expected = f"expected numbers of shape {shape} ({meaning})"
     if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
         items = value
+    elif type(value) is list and all(type(v) is float for v in value):
+        items = np.array(value, dtype=np.float64)  # the wire's form, the common case: no check per item
     else:
         try:
             items = np.array(value, dtype=object)
@@ -379,7 +381,7 @@ POLL_MS = 100
 """How often `serve` checks its stop event while no request arrives."""
 MAX_REQUEST_BYTES = 1 << 20
 """The largest message (ZeroMQ frame) `serve` reads and `RemotePolicy` sends or reads: 1 MiB.
-An `act` of an SE(3) layout with a thousand entities is about 200 kB. ZeroMQ closes the
+An `act` of an SE(3) layout with a thousand entities is about 160 kB. ZeroMQ closes the
 connection of a peer that announces a larger frame before reading it (`ZMQ_MAXMSGSIZE`): that
 client gets no reply, and the server's memory and other clients are untouched."""
 MAX_ERROR_CHARS = 1000
@@ -549,6 +551,35 @@ def _load_key(path: Path, *, secret: bool) -> tuple[bytes, bytes]:
     return public, private or b""
 
 
+MAX_ENVELOPE_FRAMES = 16
+"""Routing frames (a routing id, then one per proxy) kept before a request's empty delimiter."""
+
+
+def _receive(socket: Any) -> tuple[list[bytes] | None, bytes, int]:
+    """One message of a ROUTER socket, read whole: (its envelope, the routing frames through the
+    empty delimiter, to send back with the reply; the first frame after it; how many frames
+    came after it). The envelope is None for a message to drop unanswered, as a REP would: no
+    delimiter (a DEALER's bare frames), or routing frames longer than routing ids (255 bytes)
+    or more than `MAX_ENVELOPE_FRAMES` of them. Each frame is at most `MAX_REQUEST_BYTES`;
+    the frames after the first of the body are read and dropped."""
+    import zmq
+
+    envelope: list[bytes] | None = [socket.recv()]  # the routing id ROUTER prepends
+    delimited, body, frames = False, b"", 0
+    while socket.getsockopt(zmq.RCVMORE):
+        frame = socket.recv()
+        if delimited:
+            body = frame if frames == 0 else body
+            frames += 1
+        elif envelope is not None:
+            if len(frame) > 255 or len(envelope) >= MAX_ENVELOPE_FRAMES:
+                envelope = None
+            else:
+                envelope.append(frame)
+                delimited = frame == b""
+    return (envelope, body, frames) if delimited else (None, b"", 0)
+
+
 def serve(
     runner: PolicyRunner,
     address: str,
@@ -569,7 +600,10 @@ def serve(
     import zmq
 
     context = zmq.Context()
-    socket = context.socket(zmq.REP)
+    # A ROUTER, not a REP: the envelope is parsed here. libzmq's REP keeps a half-read envelope
+    # of a broken peer (raw TCP garbage passes as a ZMTP/1.0 one) and routes the next replies
+    # to it, so that every later client waits forever.
+    socket = context.socket(zmq.ROUTER)
     socket.setsockopt(zmq.LINGER, 0)
     socket.setsockopt(zmq.MAXMSGSIZE, MAX_REQUEST_BYTES)
     answers = _Answers(runner)
@@ -587,13 +621,10 @@ def serve(
         while stop is None or not stop.is_set():
             if not socket.poll(POLL_MS):
                 continue
-            # A REP socket answers only once it has read every frame of the request: the first
-            # is kept, the others (each at most MAX_REQUEST_BYTES) are read and dropped.
-            frame, frames = socket.recv(), 1
-            while socket.getsockopt(zmq.RCVMORE):
-                socket.recv()
-                frames += 1
-            socket.send(answers.answer(frame, frames))
+            envelope, body, frames = _receive(socket)
+            if envelope is None:
+                continue
+            socket.send_multipart([*envelope, answers.answer(body, frames)])
             answered += 1
     except KeyboardInterrupt:
         pass
