@@ -223,6 +223,12 @@ EPISODES_EDITS = [
     (DATA, _replace_column("index", pa.array(np.arange(9)[::-1])), "episode 0's 'index' column is not"),
     (DATA, _replace_column("frame_index", pa.array(np.zeros(9, dtype=np.int64))), "frame_index is not 0..3"),
     (DATA, _replace_column("episode_index", pa.array(np.zeros(9, dtype=np.int64))), "episode 0 has 9 rows"),
+    # A declared column the file lacks (a flipped byte in its name) is damage, not zero rewards.
+    (
+        DATA,
+        lambda t: t.rename_columns(["next.rewarf" if n == "next.reward" else n for n in t.column_names]),
+        "no column 'next.reward', which info.json declares",
+    ),
     # dtypes: a column must hold what info.json declares, and a number column no bools.
     (DATA, _replace_column("next.reward", pa.array(np.ones(9, dtype=np.float32))), "holds float32, but info.json"),
     (DATA, _replace_column("action", pa.array([[1.0, 2.0]] * 9, pa.list_(pa.float32(), 2))), "holds float32, but"),

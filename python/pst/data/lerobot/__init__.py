@@ -117,7 +117,9 @@ def import_lerobot(folder: str | os.PathLike[str], columns: Mapping[str, str] | 
     layout = make_layout(pst, names, features, fps, col, where)
     reader = v3 if version == "v3.0" else v2
     episodes = reader.read_episodes(folder, info, layout, features, col, where)
-    task = get(pst, "task", str, where, None) or reader.first_task(folder) or "lerobot"
+    # Read even where pst's record names the task, so that a damaged tasks file is found.
+    first_task = reader.first_task(folder)
+    task = get(pst, "task", str, where, None) or first_task or "lerobot"
     metadata = DatasetMetadata(
         task=task,
         params=get(pst, "params", dict, where, {}),

@@ -191,11 +191,16 @@ def make_layout(
 def read_parquet(path: Path) -> pa.Table:
     """A parquet file, its page checksums verified where the writer stored them."""
     try:
-        return pq.read_table(path, page_checksum_verification=True)
+        table = pq.read_table(path, page_checksum_verification=True)
+        # A damaged footer's names, or a damaged string page without checksums, fail to decode
+        # only when used: here, not later in the import.
+        table.validate(full=True)
+        table.schema.names  # noqa: B018
     except FileNotFoundError:
         raise LeRobotFormatError(f"{path}: missing") from None
-    except (OSError, pa.ArrowException) as err:
+    except (OSError, pa.ArrowException, UnicodeDecodeError) as err:
         raise LeRobotFormatError(f"{path}: not a readable parquet file ({err})") from None
+    return table
 
 
 def _dtype(type_: pa.DataType) -> str:
@@ -267,6 +272,11 @@ def episode_of_rows(
     P, Q = layout.pose_dim, layout.point_dim
     K, F, E = len(layout.entities), len(layout.targets), len(layout.extras)
     T = len(table)
+    # A column info.json declares but the file lacks is damage (a flipped byte in a column's
+    # name in the footer), not an absent reward to read as zeros.
+    missing = [n for n, f in features.items() if f["dtype"] != "video" and n not in table.column_names]
+    if missing:
+        raise LeRobotFormatError(f"{where}: no column {missing[0]!r}, which info.json declares")
     frames = scalars(table, "frame_index", features, where)
     if not np.array_equal(frames, np.arange(T)):
         raise LeRobotFormatError(f"{where}: frame_index is not 0..{T - 1} in order")
