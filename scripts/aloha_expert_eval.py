@@ -11,7 +11,8 @@ import time
 
 import numpy as np
 from pst.envs import aloha_pusht as E
-from pst.eval.report import episode_records, real_world_markdown
+from pst.eval.records import episode_records
+from pst.eval.report import real_world_markdown
 from pst.eval.rollout import rollout
 from pst.eval.sets import EVAL_SEED, make_eval_sets
 from pst.tasks import get_task

@@ -22,7 +22,8 @@ def main() -> None:
     )
     args = ap.parse_args()
 
-    from pst.eval.report import summary, summary_markdown
+    from pst.eval.records import summary
+    from pst.eval.report import summary_markdown
 
     results = json.loads((args.run / "results.json").read_text())
     rows = summary(results["episodes"])

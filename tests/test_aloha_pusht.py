@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from pst.envs import aloha_pusht as E
-from pst.eval.report import EPISODE_KEYS
+from pst.eval.records import EPISODE_KEYS
 from pst.pipeline import make_run_config
 from pst.tasks import get_task
 from pst.tasks.spec import QUICK
@@ -217,26 +217,29 @@ def test_train_py_runs_end_to_end(train_py):
     assert "mean dist. moved towards goal" in (out / "report.md").read_text()
 
 
-def test_real_world_table_averages_the_papers_metrics():
+def test_real_world_table_weights_id_and_ood_equally_and_gives_each_split():
     from pst.eval.report import real_world_markdown
 
     def rec(space, split, initial, final):
         return {"space": space, "lam": None, "split": split, "initial_distance": initial, "final_distance": final}
 
+    # P has three OOD episodes to one ID: pooled, they would weigh 3:1; the paper's 15 + 15 weigh 1:1.
     records = [
         rec("P", "id", 0.2, 0.1),
-        rec("P", "ood", 0.4, 0.5),
+        *[rec("P", "ood", 0.4, 0.5)] * 3,
         rec("T2", "id", 0.3, 0.0),
         rec("T2", "ood", 0.0, 0.1),
     ]
     table = real_world_markdown(records)
     rows = {line.split(" | ")[0].strip("| "): line.split(" | ")[1:] for line in table.splitlines()[2:]}
-    assert [c.strip(" |") for c in rows["mean dist. at termination"]] == ["0.3000", "0.0500"]
+    both = " (ID + OOD, equally weighted)"
+    assert [c.strip(" |") for c in rows["mean dist. at termination" + both]] == ["0.3000", "0.0500"]
     # P: moved 0.1 and -0.1; T2: 0.3 and -0.1.
-    assert [c.strip(" |") for c in rows["mean dist. moved towards goal"]] == ["0.0000", "0.1000"]
+    assert [c.strip(" |") for c in rows["mean dist. moved towards goal" + both]] == ["0.0000", "0.1000"]
     # P: 50% and -25%; T2: 100% and 0 (a start at the goal counts as 0).
-    assert [c.strip(" |") for c in rows["mean rel. dist. moved towards goal"]] == ["12.50%", "50.00%"]
+    assert [c.strip(" |") for c in rows["mean rel. dist. moved towards goal" + both]] == ["12.50%", "50.00%"]
     assert [c.strip(" |") for c in rows["mean dist. moved towards goal (OOD)"]] == ["-0.1000", "-0.1000"]
+    assert [c.strip(" |") for c in rows["mean dist. at termination (ID)"]] == ["0.1000", "0.0000"]
 
 
 def test_table_point_inverts_the_top_camera():

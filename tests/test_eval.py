@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from pst.eval.binning import across_seeds, assign_bins, bin_centres, binned_stats, ood_bin_edges
 from pst.eval.heatmap import interpolate_grid, mean_per_start, square_extent
-from pst.eval.report import EPISODE_KEYS, episode_records, summary, variants, write_report
+from pst.eval.records import EPISODE_KEYS, episode_records, summary, variants
+from pst.eval.report import write_report
 from pst.eval.rollout import RolloutResult, rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets, make_eval_sets
 from pst.tasks import SpaceTemplate, Task, TaskSpec

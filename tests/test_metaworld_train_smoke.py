@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 import pytest
-from pst.eval.report import EPISODE_KEYS
+from pst.eval.records import EPISODE_KEYS
 from pst.pipeline import make_run_config
 from pst.tasks import get_task
 from pst.tasks.spec import QUICK

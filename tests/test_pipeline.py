@@ -12,7 +12,7 @@ import pytest
 from pst import pipeline
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
-from pst.eval.report import EPISODE_KEYS
+from pst.eval.records import EPISODE_KEYS
 from pst.pipeline import make_run_config, run, summary_screen
 from pst.policies import MLPConfig
 from pst.tasks import PaperRecipe, QuickProfile, SpaceTemplate, Task, TaskSpec, get_task
@@ -46,6 +46,7 @@ class ReachTask(Task):
         default_lam=15.0,
         space=SpaceTemplate(dim=2, frame="translation", action="absolute"),
         paper={"mlp": PaperRecipe(epochs=4, batch_size=16, seeds=2)},
+        margin=10.0,
     )
 
     def sample_initial_states(self, split, n, seed):

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from pst import sweep
 from pst.cli import main
-from pst.eval.report import load_experiments
+from pst.eval.experiments import load_experiments
 from pst.fileio import write_json_atomic
 from pst.sweep import parse_spec, run_sweep
 from test_pipeline import ReachTask, tiny_base

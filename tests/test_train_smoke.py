@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from pst.eval.report import EPISODE_KEYS
+from pst.eval.records import EPISODE_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
 

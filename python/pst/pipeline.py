@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING, Any, Literal, get_args
 
 import numpy as np
 
-from pst.eval.report import episode_records, reward_digits, summary, write_report
+from pst.eval.records import episode_records, summary
+from pst.eval.report import reward_digits, write_report
 from pst.eval.rollout import rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic

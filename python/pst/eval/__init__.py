@@ -2,7 +2,8 @@
 
 from pst.eval.binning import SeedStats, across_seeds, assign_bins, bin_centres, binned_stats, ood_bin_edges
 from pst.eval.heatmap import Grid, interpolate_grid, plot_heatmaps
-from pst.eval.report import EPISODE_KEYS, episode_records, summary, write_report
+from pst.eval.records import EPISODE_KEYS, episode_records, summary
+from pst.eval.report import write_report
 from pst.eval.rollout import Policy, RolloutResult, rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets, make_eval_sets
 

@@ -287,13 +287,13 @@ def coverage(
 
 def plot_coverage(report: CoverageReport, path: str | os.PathLike, title: str) -> Path:
     """Uncovered share against the normalised distance from the ID manifold: the binned-reward
-    figure's axes, bins and colours (`pst.eval.report.plot_binned`), one line per space."""
-    from pst.eval.report import _colours, _plt
+    figure's axes, bins and colours (`pst.eval.figures.plot_binned`), one line per space."""
+    from pst.eval.figures import pyplot, variant_colours
     from pst.fileio import save_figure
 
-    plt = _plt()
+    plt = pyplot()
     x = bin_centres(report.edges)
-    colours = _colours([{"space": c.space, "lam": c.lam} for c in report.spaces])
+    colours = variant_colours([{"space": c.space, "lam": c.lam} for c in report.spaces])
     fig, ax = plt.subplots(figsize=(5.5, 3.8), layout="constrained")
     for c in report.spaces:
         ax.plot(x, 100 * report.binned(c), marker="o", color=colours[(c.space, c.lam)], label=c.label)

@@ -52,6 +52,8 @@ class AlohaPushTTask(RectangleRegionsTask):
         n_eval_id=15,
         n_eval_ood=15,
         default_lam=0.225,
+        # The reward is minus the T's distance to the target (m): 10% of its 3 cm success distance.
+        margin=0.1 * env_mod.SUCCESS_DISTANCE,
         # The paper's action space: the absolute EE pose (position, quaternion) and the normalised
         # gripper; T1 and T2 use the whole EE pose as their frame.
         space=SpaceTemplate(dim=3, frame="full", action="absolute", rotation="quat", action_extra_names=("gripper",)),

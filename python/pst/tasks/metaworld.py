@@ -98,6 +98,9 @@ class PickPlaceTask(_MetaWorldTask):
             n_eval_id=100,
             n_eval_ood=450,
             default_lam=0.1,
+            # The reward is minus the cube's distance to the goal (m): 10% of Meta-World's 7 cm
+            # success radius.
+            margin=0.1 * pickplace.SUCCESS_RADIUS,
             # The hand keeps Meta-World's fixed orientation: the frame is its position.
             space=_space("translation"),
             paper={
@@ -163,7 +166,9 @@ class AssemblyTask(_MetaWorldTask):
                 # 3600 optimiser steps, twice what the quick profile gives PickPlace (1860).
                 "mlp": QuickProfile(epochs=30, batch_size=256, seeds=3),
             },
-            reward_span=assembly.SUCCESS_REWARD,
+            # The reward is a score, 10 on success and below it a shaped 0-8: 10% of the rise to
+            # success (a difference of 1 is an eighth of the shaped part's range).
+            margin=0.1 * assembly.SUCCESS_REWARD,
         )
         self.id_low, self.id_high = assembly.ID_LOW, assembly.ID_HIGH
         self.ood_low, self.ood_high = assembly.OOD_LOW, assembly.OOD_HIGH

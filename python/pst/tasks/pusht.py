@@ -85,6 +85,9 @@ class RustPushTTask(Task):
         n_eval_id=100,
         n_eval_ood=400,
         default_lam=150.0,
+        # The reward is minus the keypoint's distance to the target (px): 10% of the 20 px within
+        # which the task counts as solved.
+        margin=0.1 * _pusht.SUCCESS_DISTANCE,
         # The agent is a point mass: the frame is its position, the action its absolute position.
         space=SpaceTemplate(dim=2, frame="translation", action="absolute"),
         paper={

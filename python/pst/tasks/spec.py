@@ -103,16 +103,17 @@ class TaskSpec:
     quick: Mapping[PolicyType, QuickProfile] = dataclasses.field(default_factory=dict)
     """The task's own `default` profile of a policy class, in place of the policy's generic one
     (`QUICK`)."""
-    reward_span: float | None = None
-    """None where the reward is minus the distance to the goal; else the reward's rise from a
-    start to success (Assembly's Meta-World reward: 10), which sets the claims' margin
-    (`pst.eval.claims`) in the reward's unit."""
+    margin: float | None = None
+    """δ of the claims (`pst.eval.claims`): the difference of mean final rewards that counts in
+    practice, in the reward's unit. Each task sets it to 10% of what it calls success (its success
+    radius where the reward is minus a distance, the reward's rise to success where it is a
+    score) and says so beside it; None where pst has no simulator to evaluate on."""
 
     def __post_init__(self) -> None:
         _check_counts(self, ("horizon", "n_demos", "n_eval_id", "n_eval_ood"))
-        span = self.reward_span
-        if span is not None and (not isinstance(span, float) or not math.isfinite(span) or span <= 0):
-            raise ValueError(f"reward_span: expected None or a finite float > 0, got {span!r}")
+        margin = self.margin
+        if margin is not None and (not isinstance(margin, float) or not math.isfinite(margin) or margin <= 0):
+            raise ValueError(f"margin: expected None or a finite float > 0 in the reward's unit, got {margin!r}")
         lam = self.default_lam
         if not isinstance(lam, float) or not math.isfinite(lam) or lam <= 0:
             raise ValueError(f"default_lam: expected a finite float > 0 in the task's length unit, got {lam!r}")
