@@ -7,7 +7,7 @@ BENCH_ARGS ?=
 BENCH_DATASET := data/rust-pusht-200-0.mcap
 
 .DEFAULT_GOAL := help
-.PHONY: help install develop test test-all test-rust test-python test-python-all lint bench bench-rust bench-python
+.PHONY: help install develop test test-all test-rust test-python test-python-all lint docs bench bench-rust bench-python
 
 help:  ## this list
 	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed -E 's/:.*## /\t/' | expand -t 18
@@ -39,6 +39,10 @@ lint:  ## rustfmt, clippy and rustdoc with warnings as errors; ruff lint and for
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
 	$(PYTHON) -m mypy.stubtest pst._native
+
+docs:  ## rewrite the generated tables of README.md and docs/*.md from docs/runs (pst.eval.docs); then pst report
+	$(PYTHON) scripts/docs_tables.py
+	$(PYTHON) -m pst report docs/runs --out docs/report
 
 bench: bench-rust bench-python  ## every benchmark of docs/BENCHMARKS.md, each printing pst against its baseline
 
