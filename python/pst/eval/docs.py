@@ -15,6 +15,7 @@ named (paths relative to the repository root):
 - `real-world PATH...`: the paper's real-world metrics of that experiment;
 - `claims PATH...`: the claims' verdicts over every experiment (`pst report`'s first table);
 - `comparisons PATH... keys=K1,K2`: those claims' comparisons, with their intervals;
+- `halved PATH...`: the verdicts that change when every δ is halved;
 - `rule`: the verdict rule (`pst.eval.claims.REGIONS`).
 """
 
@@ -69,11 +70,17 @@ def _claims(sources: Sources, args: list[str]) -> str:
     return text[: text.index("\n\n")]
 
 
+def _halved(sources: Sources, args: list[str]) -> str:
+    text = claims_markdown(check_claims(sources.experiments(args)))
+    return text[text.index("At half") :]
+
+
 KINDS: dict[str, Callable[[Sources, list[str]], str]] = {
     "summary": lambda s, a: summary_markdown(summary(s.one(a).records)),
     "real-world": lambda s, a: real_world_markdown(s.one(a).records),
     "claims": _claims,
     "comparisons": _comparisons,
+    "halved": _halved,
     "rule": lambda s, a: rule_text(),
 }
 

@@ -1,7 +1,9 @@
 """Diffusion Policy, transformer variant (Chi et al.), with diffusers' DDPM/DDIM schedulers.
 
-Training: noise the normalised action chunk at a uniformly drawn diffusion step and regress
-the noise (epsilon prediction, MSE), conditioned on the observation steps. Inference: start
+Training: noise the normalised action chunk at a uniformly drawn diffusion step and regress,
+conditioned on the observation steps, what `DiffusionConfig.prediction_type` names (MSE): the
+noise (`epsilon`, the paper's and the config's default) or the clean chunk (`sample`, which the
+default profile of `pst.tasks.spec.QUICK` trains: it learns in few CPU steps). Inference: start
 from Gaussian noise and denoise `num_inference_steps` times.
 """
 
