@@ -285,3 +285,23 @@ def test_ray_writes_the_same_records_as_the_process_pool(local_ray, pool_sweep, 
     index = json.loads((out / "sweep.json").read_text())
     assert index["invocations"][0]["backend"] == "Ray (auto): each run asks for 1 CPU(s)"
     assert all(index["runs"][name]["attempts"] == 2 for name in outcome.failed)
+
+
+def test_a_damaged_results_file_is_named_kept_aside_and_its_run_run_again(tmp_path):
+    out = tmp_path / "sweep"
+    one = {**SPEC, "spaces": "P", "seeds": "0,"}
+    (name,) = _sweep(out, {"toy-reach": ReachTask()}, spec=one, report=False).done
+    results = out / "runs" / name / "results.json"
+    good = json.loads(results.read_text())
+    results.write_text('{"config": {"env": "toy-re')
+    assert sweep_status(out)["interrupted"] == [name]
+    lines: list[str] = []
+    outcome = run_sweep(
+        parse_spec(one, env_names=TOY), out, tasks={"toy-reach": ReachTask()}, bases={"mlp": tiny_base()},
+        device="cpu", log=lines.append, progress=False, report=False,
+    )  # fmt: skip
+    assert outcome.done == (name,) and not outcome.skipped
+    assert any(f"{results}: damaged run results" in line for line in lines)
+    assert (results.parent / "results.json.damaged").read_text() == '{"config": {"env": "toy-re'
+    assert json.loads(results.read_text())["episodes"] == good["episodes"]
+    assert sweep_status(out)["done"] == [name]

@@ -51,6 +51,22 @@ def lock(out: Path) -> Iterator[None]:
         path.unlink(missing_ok=True)
 
 
+def damaged_results(run_dir: Path) -> str | None:
+    """Why `run_dir`'s results.json cannot be reported (not JSON, no config or episodes: a run
+    killed while writing it before writes were atomic, or a file edited by hand), naming the
+    file; None where it is sound or absent."""
+    from pst.eval.experiments import check_results
+
+    path = run_dir / RESULTS
+    if not path.exists():
+        return None
+    try:
+        check_results(str(path), read_json(path, "run results", expect=dict, hint="the sweep runs it again"))
+    except ValueError as err:
+        return str(err)
+    return None
+
+
 def mark_done(entry: dict[str, Any], run_dir: Path) -> None:
     """Record in the index `entry` that its run finished, with the versions its results.json holds."""
     results = json.loads((run_dir / RESULTS).read_text())
@@ -59,7 +75,8 @@ def mark_done(entry: dict[str, Any], run_dir: Path) -> None:
 
 
 def sweep_status(out: str | os.PathLike) -> dict[str, list[str]]:
-    """Each run of the sweep in `out` by state, read from its directory: `done` (results.json),
+    """Each run of the sweep in `out` by state, read from its directory: `done` (a sound
+    results.json; a damaged one counts as `interrupted`, which a re-run runs again),
     `running` (running.json of a live worker, or of another host), `interrupted` (running.json of
     a worker no longer alive on this host), `failed` (error.json), `pending` (none of these)."""
     out = Path(out)
@@ -70,8 +87,10 @@ def sweep_status(out: str | os.PathLike) -> dict[str, list[str]]:
     host = socket.gethostname()
     for name in index["runs"]:
         run_dir = out / "runs" / name
-        if (run_dir / RESULTS).exists():
+        if (run_dir / RESULTS).exists() and damaged_results(run_dir) is None:
             states["done"].append(name)
+        elif (run_dir / RESULTS).exists():
+            states["interrupted"].append(name)
         elif (run_dir / RUNNING).exists():
             try:
                 marker = json.loads((run_dir / RUNNING).read_text())

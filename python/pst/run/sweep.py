@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING, Any
 from pst.eval.sets import EVAL_SEED
 from pst.fileio import write_json_atomic
 from pst.run.config import SPACES, Device, Profile, RunConfig, make_run_config, tag
-from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, lock, mark_done, read_index
+from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, damaged_results, lock, mark_done, read_index
 from pst.run.job import check_resumable, collect_or_load, dataset_path, resolve_lam
 from pst.run.pool import ProcessPool
 from pst.run.provenance import git_commit
@@ -345,10 +345,17 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
         write_json_atomic(out / INDEX, index)
 
     def finished(r: SweepRun) -> bool:
-        return (out / "runs" / r.name / RESULTS).exists()
+        run_dir = out / "runs" / r.name
+        damaged = damaged_results(run_dir)
+        if damaged is not None:
+            # Kept beside the run, not deleted: nothing the user had is lost.
+            aside = (run_dir / RESULTS).replace(run_dir / f"{RESULTS}.damaged")
+            log(f"sweep: {damaged}; kept as {aside}, the run runs again")
+        return (run_dir / RESULTS).exists()
 
-    skipped = [r for r, _ in runs if finished(r)]
-    todo = [(r, cfg) for r, cfg in runs if not finished(r)]
+    before = {r.name: finished(r) for r, _ in runs}
+    skipped = [r for r, _ in runs if before[r.name]]
+    todo = [(r, cfg) for r, cfg in runs if not before[r.name]]
     for r in skipped:
         mark_done(entries[r.name], out / "runs" / r.name)
     save()
