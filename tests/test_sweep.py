@@ -192,14 +192,15 @@ def test_a_failed_run_is_tried_once_more_then_reported_while_the_others_go_on(po
 
 def test_status_tells_running_interrupted_and_pending_runs(tmp_path):
     out = tmp_path / "sweep"
-    names = ["a", "b", "c", "d", "e"]
+    names = ["a", "b", "c", "d", "e", "f"]
     write_json_atomic(out / "sweep.json", {"format": 1, "invocations": [], "runs": {n: {} for n in names}})
-    write_json_atomic(out / "runs" / "a" / "results.json", {})
+    write_json_atomic(out / "runs" / "a" / "results.json", {"config": {}, "evaluation": "not simulated"})
+    write_json_atomic(out / "runs" / "f" / "results.json", {})  # damaged: run again
     write_json_atomic(out / "runs" / "b" / "running.json", {"pid": os.getpid(), "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "c" / "running.json", {"pid": 2**22 + 12345, "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "d" / "error.json", {"error": "RuntimeError: x"})
     states = sweep_status(out)
-    assert states == {"done": ["a"], "running": ["b"], "interrupted": ["c"], "failed": ["d"], "pending": ["e"]}
+    assert states == {"done": ["a"], "running": ["b"], "interrupted": ["c", "f"], "failed": ["d"], "pending": ["e"]}
     with pytest.raises(ValueError, match="holds no sweep"):
         sweep_status(tmp_path)
 
@@ -216,7 +217,9 @@ def test_pst_report_over_a_sweep(pool_sweep, tmp_path, capsys):
     comparisons = claims["t2-vs-p"]["comparisons"]
     assert sorted(c["where"] for c in comparisons) == ["toy-flaky · MLP", "toy-reach · MLP"]
     for c in comparisons:
-        assert len(c["a"]) == len(c["b"]) == 2 and c["verdict"] != "not measured"
+        # The toy tasks are no tasks of pst's, so no δ: the interval's own verdict only.
+        assert len(c["a"]) == len(c["b"]) == 2 and c["strict_verdict"] != "not measured"
+        assert c["margin"] is None and c["verdict"] == "not measured"
         assert c["ci"][0] <= c["diff"] <= c["ci"][1]
     for name in ("statistics.png", "toy-reach-mlp-default-2ep-demo0-eval1000-binned.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"

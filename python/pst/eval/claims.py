@@ -35,6 +35,7 @@ from typing import Literal
 import numpy as np
 
 from pst.eval.experiments import Experiment
+from pst.eval.records import REAL_WORLD_TASK
 
 Kind = Literal["at least", "similar", "better", "worse"]
 Verdict = Literal["holds", "does not hold", "inconclusive", "not measured"]
@@ -339,7 +340,7 @@ def _moved(exp: Experiment, space: str, lam: float | None) -> np.ndarray | None:
 def _real(pairs: Sequence[tuple[str, str, Kind]]) -> Callable[[Experiment], list[Comparison]]:
     def comparisons(exp: Experiment) -> list[Comparison]:
         s = _spaces(exp)
-        if exp.env != "aloha-pusht" or exp.policy != "diffusion":
+        if exp.env != REAL_WORLD_TASK or exp.policy != "diffusion":
             return []
         return [
             compare(

@@ -14,6 +14,9 @@ from pst.eval.sets import EvalSets
 SPACES = ("P", "T1", "T2")
 """The paper's problem spaces, in its order (baseline first)."""
 
+REAL_WORLD_TASK = "aloha-pusht"
+"""pst's stand-in for the paper's real-robot PushT: its runs get the real-world table and claims."""
+
 POLICY_NAMES = {"mlp": "MLP", "diffusion": "DP"}
 """The paper's names of the policy classes (rows of the statistics figure)."""
 

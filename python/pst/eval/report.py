@@ -14,7 +14,7 @@ import numpy as np
 from pst.eval.claims import LEVEL, SHARE_MARGIN, VERDICTS, Claim, Comparison, check_claims, rule_text
 from pst.eval.experiments import Experiment, group_experiments, load_experiments
 from pst.eval.figures import plot_binned, plot_heatmaps_for, plot_lambda_ablations, plot_statistics
-from pst.eval.records import REAL_WORLD_METRICS, select, summary, variant_label, variants
+from pst.eval.records import REAL_WORLD_METRICS, REAL_WORLD_TASK, select, summary, variant_label, variants
 from pst.fileio import write_json_atomic, write_text_atomic
 from pst.tasks.base import Task
 
@@ -362,6 +362,8 @@ def render_experiments(experiments: list[Experiment], names: dict[str, Any], cla
             summary_markdown(summary(e.records)),
             "",
         ]
+        if e.env == REAL_WORLD_TASK:
+            parts += ["The paper's real-world metrics (m):", "", real_world_markdown(e.records), ""]
         parts += [f"![{kind}]({name})" for kind, name in figures.items()] + [""]
         if e.duplicates:
             parts += ["Left out, given by an earlier source already: " + "; ".join(e.duplicates) + ".", ""]
