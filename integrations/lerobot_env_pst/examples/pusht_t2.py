@@ -1,4 +1,4 @@
-"""End to end, small: pst's PushT demonstrations -> LeRobotDataset v3.0 -> LeRobot's ACT trained
+"""End to end, small: pst's PushT demonstrations -> LeRobotDataset v3.0 (`pst export lerobot`) -> LeRobot's ACT trained
 in pst's T2 through `lerobot-train` -> reloaded with its T2 steps -> `lerobot-eval` on pst's
 OOD starts through the env plugin. It proves the wiring, not a result: a few hundred
 optimiser steps on a few dozen demonstrations do not make a policy that pushes the T.
@@ -23,14 +23,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 from lerobot.configs import FeatureType, NormalizationMode, PolicyFeature
-from lerobot.datasets import LeRobotDataset
 from lerobot.policies import make_pre_post_processors
 from lerobot.policies.act import ACTConfig, ACTPolicy
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 from lerobot_env_pst import ProblemSpaceObservationStep, input_features, make_processors
-from pst.data.lerobot_features import feature_names, features
+from pst.data.lerobot import export_lerobot
 from pst.tasks import get_task
 from pst.transforms.locality import choose_lam, episode_distances
 
@@ -38,37 +36,6 @@ REPO_ID = "pst/rust-pusht"
 CHUNK = 8
 """ACT's chunk: trained on 8-step chunks, executing 1 step per prediction (the T2 action step
 maps a chunk back with the pose of the step that predicted it)."""
-
-
-def write_lerobot_dataset(task, episodes, root: Path) -> None:
-    """`episodes` as a LeRobotDataset v3.0 written by LeRobot's own API, state only, columns
-    named as `pst export lerobot` names them."""
-    space = task.problem_space("P", None, 1, 1)
-    state_names, env_names = feature_names(space)
-    dataset = LeRobotDataset.create(
-        repo_id=REPO_ID,
-        fps=round(1.0 / task.layout.dt),
-        root=root,
-        use_videos=False,
-        features={
-            OBS_STATE: {"dtype": "float32", "shape": (len(state_names),), "names": list(state_names)},
-            OBS_ENV_STATE: {"dtype": "float32", "shape": (len(env_names),), "names": list(env_names)},
-            ACTION: {"dtype": "float32", "shape": (len(task.layout.actions),), "names": list(task.layout.actions)},
-        },
-    )
-    for episode in episodes:
-        state, env_state = features(space, episode.obs)
-        for t in range(len(episode.actions)):
-            dataset.add_frame(
-                {
-                    OBS_STATE: state[t].astype(np.float32),
-                    OBS_ENV_STATE: env_state[t].astype(np.float32),
-                    ACTION: episode.actions[t].astype(np.float32),
-                    "task": task.name,
-                }
-            )
-        dataset.save_episode()
-    dataset.finalize()
 
 
 def make_initial_policy(task, episodes, lam: float, out: Path, state_names, env_names) -> None:
@@ -127,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(episodes)} demonstrations, {sum(len(e.actions) for e in episodes)} steps; T2's lambda {lam:g} px")
 
     data = args.out / "lerobot"
-    write_lerobot_dataset(task, episodes, data)
+    export_lerobot(args.out / "demos.mcap", data)
     info = json.loads((data / "meta" / "info.json").read_text())
     names = {k: info["features"][k]["names"] for k in (OBS_STATE, OBS_ENV_STATE)}
     print(f"LeRobotDataset {info['codebase_version']} at {data}: {info['total_episodes']} episodes")
