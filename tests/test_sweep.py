@@ -194,7 +194,7 @@ def test_status_tells_running_interrupted_and_pending_runs(tmp_path):
     out = tmp_path / "sweep"
     names = ["a", "b", "c", "d", "e"]
     write_json_atomic(out / "sweep.json", {"format": 1, "invocations": [], "runs": {n: {} for n in names}})
-    write_json_atomic(out / "runs" / "a" / "results.json", {})
+    write_json_atomic(out / "runs" / "a" / "results.json", {"summary": [], "episodes": []})
     write_json_atomic(out / "runs" / "b" / "running.json", {"pid": os.getpid(), "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "c" / "running.json", {"pid": 2**22 + 12345, "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "d" / "error.json", {"error": "RuntimeError: x"})

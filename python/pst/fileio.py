@@ -24,17 +24,27 @@ def _temp_path(path: Path) -> Path:
     return path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
 
 
-def _process_alive(pid: int) -> bool:
+def process_alive(pid: int) -> bool:
+    """Whether process `pid` of this machine is alive: it exists and is not a zombie (an orphan
+    whose exit nobody collected still has a PID until then). This process counts as alive."""
     if pid == os.getpid():
         return True
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OverflowError):
-        # Another user's process (alive), or not a PID at all: leave the file to its owner.
-        return pid > 0
-    return True
+    except PermissionError:
+        return True  # another user's
+    except OverflowError:
+        return False  # no PID at all
+    try:
+        # /proc/PID/stat: "PID (COMM) STATE ...", COMM may hold spaces and parentheses.
+        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except (OSError, IndexError):
+        return True  # no /proc (macOS): os.kill's answer stands
+    return state not in ("Z", "X")
 
 
 def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
@@ -50,7 +60,7 @@ def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
         return removed
     for candidate in candidates:
         match = pattern.fullmatch(candidate.name)
-        if match is None or _process_alive(int(match.group(1))):
+        if match is None or process_alive(int(match.group(1))):
             continue
         if candidate.is_dir() and not candidate.is_symlink():
             shutil.rmtree(candidate, ignore_errors=True)

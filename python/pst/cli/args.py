@@ -23,39 +23,54 @@ class BadValue(argparse.ArgumentTypeError, ValueError):
     """An argument's value that does not parse; the message says what was expected."""
 
 
+SEED_LIMIT = 2**64
+"""Seeds are integers in [0, 2**64), as the Rust side takes them (a u64)."""
+
+MAX_VALUES = 10_000
+"""The most values one list of seeds may hold: more is a typo (`0-100000000` took minutes to
+expand into a grid, or ran out of memory), and is refused before anything runs."""
+
+
 def seed_value(text: str) -> int:
     """One seed: an integer in [0, 2**64), as the Rust side takes it."""
     try:
         value = int(text)
     except ValueError:
         raise BadValue(f"expected an integer, got {text!r}") from None
-    if not 0 <= value < 2**64:
+    if not 0 <= value < SEED_LIMIT:
         raise BadValue(f"expected an integer in [0, 2**64), got {text}")
     return value
 
 
 def integers(text: str) -> tuple[int, ...]:
-    """`3,5,9`, `0-7` (both ends included) or a mix: distinct non-negative integers."""
+    """`3,5,9`, `0-7` (both ends included) or a mix: distinct seeds (integers in [0, 2**64)),
+    at most `MAX_VALUES` of them."""
     values: list[int] = []
     for part in (x.strip() for x in text.split(",") if x.strip()):
         low, sep, high = part.partition("-")
         try:
-            values += range(int(low), int(high) + 1) if sep else [int(part)]
+            bounds = (int(low), int(high)) if sep else (int(part), int(part))
         except ValueError:
             raise BadValue(f"expected integers or ranges like 0-7, got {text!r}") from None
-    if not values or min(values) < 0 or len(set(values)) != len(values):
+        if not 0 <= bounds[0] <= bounds[1] < SEED_LIMIT:
+            raise BadValue(f"expected integers in [0, 2**64) and ranges low-high, got {text!r}")
+        if bounds[1] - bounds[0] + 1 > MAX_VALUES - len(values):
+            raise BadValue(f"expected at most {MAX_VALUES} values, got {text!r}")
+        values += range(bounds[0], bounds[1] + 1)
+    if not values or len(set(values)) != len(values):
         raise BadValue(f"expected distinct non-negative integers, got {text!r}")
     return tuple(values)
 
 
 def seeds(text: str) -> tuple[int, ...]:
-    """Training seeds: a count N (seeds 0..N-1), else a list or ranges (`integers`)."""
-    values = integers(text)
+    """Training seeds: a count N (seeds 0..N-1, N at most `MAX_VALUES`), else a list or ranges
+    (`integers`)."""
     if text.strip().isdigit():
-        if values[0] < 1:
-            raise BadValue(f"expected a seed count >= 1, a list or a range, got {text!r}")
-        return tuple(range(values[0]))
-    return values
+        count = int(text)
+        if not 1 <= count <= MAX_VALUES:
+            raise BadValue(f"expected a seed count in [1, {MAX_VALUES}], a list or a range, got {text!r}")
+        return tuple(range(count))
+    return integers(text)
 
 
 def positive(text: str) -> int:

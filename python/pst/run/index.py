@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from pst.fileio import read_json, write_json_atomic
+from pst.fileio import process_alive, read_json, write_json_atomic
 
 INDEX = "sweep.json"
 RUNNING = "running.json"
@@ -29,26 +29,97 @@ def read_index(out: Path) -> dict[str, Any]:
     return read_json(path, "sweep index", expect=dict, hint=f"delete it, or use another --out than {out}")
 
 
+def _process_of(path: Path) -> tuple[str, int] | None:
+    """`(host, pid)` of the process a lock or running.json names; None where the file is
+    damaged (a JSON that is not `{"pid": int, "host": str, ...}`) or gone."""
+    try:
+        marker = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(marker, dict):
+        return None
+    pid, host = marker.get("pid"), marker.get("host")
+    if isinstance(pid, bool) or not isinstance(pid, int) or not isinstance(host, str):
+        return None
+    return host, pid
+
+
+def _running_here(marker: Path) -> bool | None:
+    """Whether the process `marker` names is alive: None where it ran on another host (this
+    one cannot tell), False where the marker is damaged (no live process can be read from it)."""
+    holder = _process_of(marker)
+    if holder is None:
+        return False
+    if holder[0] != socket.gethostname():
+        return None
+    return process_alive(holder[1])
+
+
+def live_workers(out: Path) -> list[str]:
+    """The runs of the sweep in `out` whose running.json names a live process on this host: a
+    worker still training, perhaps orphaned by a sweep killed with `kill -9`."""
+    return sorted(m.parent.name for m in (out / "runs").glob(f"*/{RUNNING}") if _running_here(m))
+
+
 @contextlib.contextmanager
 def lock(out: Path) -> Iterator[None]:
     """Hold `out/sweep.lock` while a sweep runs there: two sweeps in one directory would run the
-    same runs at once. A lock left by a process no longer alive on this host is taken over."""
+    same runs at once. A lock is taken over only when its holders are gone: the process that
+    wrote it is dead on this host (or the lock is damaged), and no run of the sweep is still in a
+    live worker of this host."""
     path = out / LOCK
-    if path.exists():
-        try:
-            holder = json.loads(path.read_text())
-        except (OSError, ValueError):
-            holder = {}
-        if holder.get("host") != socket.gethostname() or _alive(int(holder.get("pid", -1))):
+    # Written whole beside it, then hard-linked into place: the link fails if a lock exists, so
+    # of two sweeps starting at once one gets it, and no reader sees a half-written lock.
+    mine = write_json_atomic(out / f".{LOCK}.{os.getpid()}", {"pid": os.getpid(), "host": socket.gethostname()})
+    try:
+        for _ in range(2):
+            try:
+                os.link(mine, path)
+                break
+            except FileExistsError:
+                _refuse_unless_stale(out, path)
+                path.unlink(missing_ok=True)
+        else:
             raise ValueError(
-                f"out: a sweep (pid {holder.get('pid')} on {holder.get('host')}) is running in {out}; wait for it "
-                f"(pst sweep --status {out}), or delete {path} if it is gone"
+                f"out: another sweep took {path} at the same moment; wait for it (pst sweep --status {out})"
             )
-    write_json_atomic(path, {"pid": os.getpid(), "host": socket.gethostname()})
+    finally:
+        mine.unlink()
     try:
         yield
     finally:
         path.unlink(missing_ok=True)
+
+
+def _refuse_unless_stale(out: Path, path: Path) -> None:
+    holder = _process_of(path)
+    if holder is not None and (holder[0] != socket.gethostname() or process_alive(holder[1])):
+        raise ValueError(
+            f"out: a sweep (pid {holder[1]} on {holder[0]}) is running in {out}; wait for it "
+            f"(pst sweep --status {out}), or delete {path} if it is gone"
+        )
+    workers = live_workers(out)
+    if workers:
+        raise ValueError(
+            f"out: the sweep that held {path} is gone, but {len(workers)} of its runs are still running in "
+            f"live workers ({', '.join(workers)}: the pids in their {RUNNING}); wait for them to end, or stop them"
+        )
+
+
+def damaged_results(run_dir: Path) -> str | None:
+    """What is wrong with the run's results.json, if it exists and is not a finished run's
+    (not JSON, not an object, no `summary` and `episodes` lists); None if it is one or is absent."""
+    path = run_dir / RESULTS
+    if not path.exists():
+        return None
+    try:
+        results = read_json(path, "results file", expect=dict, hint="the run is run again")
+    except ValueError as err:
+        return str(err)
+    missing = [key for key in ("summary", "episodes") if not isinstance(results.get(key), list)]
+    if missing:
+        return f"{path}: damaged results file, without its {' and '.join(missing)}; the run is run again"
+    return None
 
 
 def mark_done(entry: dict[str, Any], run_dir: Path) -> None:
@@ -59,43 +130,28 @@ def mark_done(entry: dict[str, Any], run_dir: Path) -> None:
 
 
 def sweep_status(out: str | os.PathLike) -> dict[str, list[str]]:
-    """Each run of the sweep in `out` by state, read from its directory: `done` (results.json),
-    `running` (running.json of a live worker, or of another host), `interrupted` (running.json of
-    a worker no longer alive on this host), `failed` (error.json), `pending` (none of these)."""
+    """Each run of the sweep in `out` by state, read from its directory: `done` (an intact
+    results.json), `running` (running.json of a live worker, or of another host), `interrupted`
+    (running.json of a worker no longer alive on this host, or a damaged one), `failed`
+    (error.json), `pending` (none of these, or a damaged results.json: a re-run runs it again)."""
     out = Path(out)
     if not (out / INDEX).exists():
         raise ValueError(f"out: {out} holds no sweep ({INDEX} not found)")
     index = read_index(out)
     states: dict[str, list[str]] = {s: [] for s in ("done", "running", "interrupted", "failed", "pending")}
-    host = socket.gethostname()
     for name in index["runs"]:
         run_dir = out / "runs" / name
-        if (run_dir / RESULTS).exists():
+        if (run_dir / RESULTS).exists() and damaged_results(run_dir) is None:
             states["done"].append(name)
         elif (run_dir / RUNNING).exists():
-            try:
-                marker = json.loads((run_dir / RUNNING).read_text())
-            except (OSError, ValueError):
-                marker = {}
-            alive = marker.get("host") != host or _alive(int(marker.get("pid", -1)))
+            # Another host's worker is taken to run: this host cannot tell.
+            alive = _running_here(run_dir / RUNNING) is not False
             states["running" if alive else "interrupted"].append(name)
         elif (run_dir / ERROR).exists():
             states["failed"].append(name)
         else:
             states["pending"].append(name)
     return states
-
-
-def _alive(pid: int) -> bool:
-    if pid <= 0:
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def status_text(out: str | os.PathLike) -> str:
@@ -109,7 +165,11 @@ def status_text(out: str | os.PathLike) -> str:
         for name in states[state]:
             detail = ""
             if state == "failed":
-                detail = ": " + json.loads((out / "runs" / name / ERROR).read_text()).get("error", "")
+                try:
+                    error = json.loads((out / "runs" / name / ERROR).read_text())["error"]
+                except (OSError, ValueError, TypeError, KeyError):
+                    error = f"(its {ERROR} is damaged)"
+                detail = f": {error}"
             lines.append(f"  {state:<11} {name}{detail}")
     if states["interrupted"] or states["failed"] or states["pending"]:
         lines.append("re-run the sweep's command to run what is not done (it resumes from the checkpoints)")

@@ -73,7 +73,7 @@ def train_all(
     """
     from tqdm.auto import tqdm
 
-    from pst.run.pool import ProcessPool
+    from pst.run.pool import NotRun, ProcessPool
     from pst.train import train
 
     checkpoints: dict[tuple[str, int], Path] = {}
@@ -110,6 +110,10 @@ def train_all(
             drain()
             for future, checkpoint, err in finished:
                 job = pending.pop(future)
+                if isinstance(err, NotRun):
+                    # Stopped by another training's dead worker: it resumes from its checkpoint.
+                    pending[pool.submit(_train_in_worker, train_cfg, list(episodes), job, device)] = job
+                    continue
                 if err is not None:
                     raise err
                 checkpoints[(job.tag, job.seed)] = checkpoint

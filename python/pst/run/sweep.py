@@ -34,9 +34,9 @@ from typing import TYPE_CHECKING, Any
 from pst.eval.sets import EVAL_SEED
 from pst.fileio import write_json_atomic
 from pst.run.config import SPACES, Device, Profile, RunConfig, make_run_config, tag
-from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, lock, mark_done, read_index
+from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, damaged_results, lock, mark_done, read_index
 from pst.run.job import check_resumable, collect_or_load, dataset_path, resolve_lam
-from pst.run.pool import ProcessPool
+from pst.run.pool import NotRun, ProcessPool
 from pst.run.provenance import git_commit
 from pst.run.schedule import worker_threads
 from pst.transforms.locality import AUTO_LAM
@@ -344,24 +344,31 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
     def save() -> None:
         write_json_atomic(out / INDEX, index)
 
+    write = tqdm.write if progress else log
+
     def finished(r: SweepRun) -> bool:
-        return (out / "runs" / r.name / RESULTS).exists()
+        run_dir = out / "runs" / r.name
+        problem = damaged_results(run_dir)
+        if problem is not None:
+            # Kept for a look, out of the way of the run that writes it again.
+            (run_dir / RESULTS).replace(run_dir / f"{RESULTS}.damaged")
+            write(f"sweep: {problem} (moved aside to {RESULTS}.damaged)")
+        return (run_dir / RESULTS).exists()
 
     skipped = [r for r, _ in runs if finished(r)]
     todo = [(r, cfg) for r, cfg in runs if not finished(r)]
     for r in skipped:
         mark_done(entries[r.name], out / "runs" / r.name)
     save()
-    write = tqdm.write if progress else log
     write(f"sweep: {len(runs)} runs, {len(skipped)} finished before, {len(todo)} to run; {where}")
     bar = tqdm(
         total=len(runs), initial=len(skipped), desc="sweep", unit="run", dynamic_ncols=True, disable=not progress
     )
 
-    def submit(r: SweepRun, cfg: RunConfig):
+    def submit(r: SweepRun, cfg: RunConfig, *, attempt: bool = True):
         run_dir = out / "runs" / r.name
         (run_dir / ERROR).unlink(missing_ok=True)
-        entries[r.name]["attempts"] += 1
+        entries[r.name]["attempts"] += attempt
         entries[r.name]["state"] = "submitted"
         return backend.submit(_run_one, cfg, str(run_dir), threads, tasks.get(cfg.env), f"{command}  # run {r.name}")
 
@@ -385,6 +392,10 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
                         f"[{len(skipped) + len(done)}/{len(runs)}] {r.name}: final reward ID {value['id']:.4g}, "
                         f"OOD {value['ood']:.4g} ({value['seconds']:.0f} s)"
                     )
+                elif isinstance(err, NotRun):
+                    # Another run's worker died and the pool with it: this run lost nothing but time.
+                    write(f"sweep: {r.name} was stopped by another run's dead worker; submitted again")
+                    pending[submit(r, cfg, attempt=False)] = (r, cfg)
                 elif entry["attempts"] < ATTEMPTS:
                     # Kept in the index: a result that needed a second attempt says why.
                     entry.setdefault("failed_attempts", []).append(_one_line(err))
@@ -392,6 +403,8 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
                     pending[submit(r, cfg)] = (r, cfg)
                 else:
                     entry.update(state="failed", error=_one_line(err))
+                    # A worker that died left its marker: the run is failed, not interrupted.
+                    (out / "runs" / r.name / RUNNING).unlink(missing_ok=True)
                     write_json_atomic(
                         out / "runs" / r.name / ERROR,
                         {"error": _one_line(err), "attempts": entry["attempts"], "traceback": _traceback(err)},

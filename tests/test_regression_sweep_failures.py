@@ -1,0 +1,214 @@
+"""A sweep's failures stay where they happen. One `kill -9` of a worker logged a failed attempt
+on every run of the pool, a second made them all "FAILED twice: BrokenProcessPool", and
+`--status` then disagreed with sweep.json; `kill -9` of the sweep orphaned its workers, and a
+re-run took the lock while they lived. A lock holding `[]`, a garbled running.json, a garbled
+or empty results.json, `--seeds 0-100000000` and a seed of 2**64 were unexpected errors, a run
+shown running forever, a damaged run counted finished, minutes of work or a MemoryError."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+from pst.cli import main
+from pst.cli.sweep import parse_spec
+from pst.fileio import process_alive, write_json_atomic
+from pst.run.index import sweep_status
+from pst.run.sweep import run_sweep
+from test_pipeline import ReachTask, tiny_base
+
+HOST = socket.gethostname()
+
+
+class KillerTask(ReachTask):
+    """Its evaluation kills its own worker (SIGKILL, as the OOM killer does), every time."""
+
+    name = "toy-killer"
+
+    def make_batch_env(self, inits):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+class KillOnceTask(ReachTask):
+    """Its evaluation kills its worker the first time in the sweep (a marker file remembers)."""
+
+    name = "toy-kill-once"
+
+    def __init__(self, markers: str):
+        self.markers = markers
+
+    def make_batch_env(self, inits):
+        marker = Path(self.markers) / "killed-once"
+        if not marker.exists():
+            marker.touch()
+            os.kill(os.getpid(), signal.SIGKILL)
+        return super().make_batch_env(inits)
+
+
+ENVS = ("toy-reach", "toy-kill-once", "toy-killer")
+SPEC = {"env": ",".join(ENVS), "spaces": "P", "seeds": "0-1", "epochs": "2", "eval-id": "3", "eval-ood": "4"}
+ONE = {"env": "toy-reach", "spaces": "P", "seeds": "1", "epochs": "1", "eval-id": "2", "eval-ood": "2"}
+
+
+def _sweep(out: Path, spec: dict = ONE, tasks: dict | None = None, **kw):
+    kw.setdefault("log", lambda *_: None)
+    return run_sweep(
+        parse_spec(spec, env_names=ENVS),
+        out,
+        tasks=tasks or {"toy-reach": ReachTask()},
+        bases={"mlp": tiny_base()},
+        device="cpu",
+        progress=False,
+        report=False,
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def killed_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("killed") / "sweep"
+    tasks = {"toy-reach": ReachTask(), "toy-kill-once": KillOnceTask(str(out.parent)), "toy-killer": KillerTask()}
+    outcome = _sweep(out, SPEC, tasks, workers=2)
+    return out, outcome, json.loads((out / "sweep.json").read_text())["runs"]
+
+
+def test_a_dead_worker_is_charged_to_its_own_run_only(killed_sweep):
+    out, outcome, index = killed_sweep
+    by_env = {env: {n: e for n, e in index.items() if n.startswith(env + "-")} for env in ENVS}
+    for entry in by_env["toy-reach"].values():
+        assert entry["state"] == "done" and entry["attempts"] == 1 and "failed_attempts" not in entry, entry
+    once = sorted(by_env["toy-kill-once"].values(), key=lambda e: e["attempts"])
+    assert [e["state"] for e in once] == ["done", "done"] and [e["attempts"] for e in once] == [1, 2]
+    assert "failed_attempts" not in once[0]
+    (why,) = once[1]["failed_attempts"]
+    assert why.startswith("WorkerDied: its worker (pid ") and "killed by SIGKILL" in why
+    assert sorted(outcome.failed) == sorted(by_env["toy-killer"])
+    for entry in by_env["toy-killer"].values():
+        assert entry["state"] == "failed" and entry["attempts"] == 2
+        assert entry["error"].startswith("WorkerDied: ") and "killed by SIGKILL" in entry["error"]
+
+
+def test_status_agrees_with_the_index_after_dead_workers(killed_sweep, capsys):
+    out, _, index = killed_sweep
+    states = sweep_status(out)
+    assert sorted(states["failed"]) == sorted(n for n, e in index.items() if e["state"] == "failed")
+    assert sorted(states["done"]) == sorted(n for n, e in index.items() if e["state"] == "done")
+    assert not states["running"] and not states["interrupted"] and not states["pending"]
+
+
+def test_workers_die_with_their_killed_parent(tmp_path):
+    # The parent runs a pool whose two tasks write their worker's pid and then sleep.
+    script = textwrap.dedent(
+        f"""
+        import sys, time
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from pst.run.pool import ProcessPool
+        from test_regression_sweep_failures import say_pid_and_sleep
+        pool = ProcessPool(2, 1)
+        futures = [pool.submit(say_pid_and_sleep, {str(tmp_path)!r}, i) for i in range(2)]
+        time.sleep(600)
+        """
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(tmp_path.glob("pid-*"))) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        pids = [int(p.read_text()) for p in tmp_path.glob("pid-*")]
+        assert len(pids) == 2 and all(process_alive(p) for p in pids)
+    finally:
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+    deadline = time.monotonic() + 30
+    while any(process_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(process_alive(p) for p in pids)
+
+
+def say_pid_and_sleep(folder: str, i: int) -> None:
+    Path(folder, f"pid-{i}").write_text(str(os.getpid()))
+    time.sleep(600)
+
+
+def _sweep_dir(tmp_path: Path) -> Path:
+    out = tmp_path / "sweep"
+    write_json_atomic(out / "sweep.json", {"format": 1, "invocations": [], "runs": {"a": {}, "b": {}}})
+    return out
+
+
+def test_a_stale_lock_is_taken_only_when_its_workers_are_gone(tmp_path):
+    out = _sweep_dir(tmp_path)
+    dead = 2**22 + 12345
+    write_json_atomic(out / "sweep.lock", {"pid": dead, "host": HOST})
+    # A worker of the dead sweep still trains run a.
+    worker = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    try:
+        write_json_atomic(out / "runs/a/running.json", {"pid": worker.pid, "host": HOST})
+        with pytest.raises(ValueError, match=r"are still running in live workers \(a: the pids"):
+            _sweep(out)
+        assert json.loads((out / "sweep.lock").read_text())["pid"] == dead
+    finally:
+        worker.kill()
+        worker.wait()
+    outcome = _sweep(out)
+    assert len(outcome.done) == 1 and not (out / "sweep.lock").exists()
+
+
+@pytest.mark.parametrize("content", ["[]", "{garbled", "", '{"pid": "12", "host": 3}'])
+def test_a_damaged_lock_is_taken_over(tmp_path, content):
+    out = _sweep_dir(tmp_path)
+    (out / "sweep.lock").write_text(content)
+    assert len(_sweep(out).done) == 1
+
+
+@pytest.mark.parametrize("content", ["[]", "{garbled", '{"pid": "x", "host": null}'])
+def test_a_damaged_running_json_is_an_interrupted_run(tmp_path, capsys, content):
+    out = _sweep_dir(tmp_path)
+    (out / "runs/a").mkdir(parents=True)
+    (out / "runs/a/running.json").write_text(content)
+    assert sweep_status(out)["interrupted"] == ["a"]
+    assert main(["sweep", "--status", str(out)]) == 0
+    assert "1 interrupted" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("content", ["{garbled", "{}", "[]"])
+def test_a_damaged_results_json_is_named_and_the_run_runs_again(tmp_path, content):
+    out = tmp_path / "sweep"
+    (name,) = _sweep(out).done
+    results = out / "runs" / name / "results.json"
+    want = json.loads(results.read_text())["episodes"]
+    results.write_text(content)
+    assert sweep_status(out)["pending"] == [name]
+    lines: list[str] = []
+    outcome = _sweep(out, log=lines.append)
+    assert outcome.done == (name,) and not outcome.skipped
+    assert any(f"{results}: damaged results file" in line for line in lines), lines
+    assert json.loads(results.read_text())["episodes"] == want
+    assert (results.parent / "results.json.damaged").read_text() == content
+
+
+@pytest.mark.parametrize(
+    "flag, value, message",
+    [
+        ("--seeds", "0-100000000", "at most 10000 values"),
+        ("--seeds", str(2**64), "a seed count in"),
+        ("--seeds", f"0,{2**64}", r"integers in \[0, 2\*\*64\)"),
+        ("--demo-seed", str(2**64), r"integers in \[0, 2\*\*64\)"),
+        ("--eval-seed", "0-100000000", "at most 10000 values"),
+    ],
+)
+def test_seed_bounds_are_checked_before_anything_runs(tmp_path, capsys, flag, value, message):
+    assert main(["sweep", "--env", "rust-pusht", flag, value, "--list", "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    key = flag.lstrip("-").replace("-", "_")
+    assert err.startswith(f"pst: error: {key}: ") and re.search(message, err), err
+    assert not (tmp_path / "s").exists()
