@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import socket
 import subprocess
@@ -22,7 +23,7 @@ import pytest
 from pst.cli import main
 from pst.cli.sweep import parse_spec
 from pst.fileio import process_alive, write_json_atomic
-from pst.run.index import sweep_status
+from pst.run.index import lock, sweep_status
 from pst.run.sweep import run_sweep
 from test_pipeline import ReachTask, tiny_base
 
@@ -54,8 +55,10 @@ class KillOnceTask(ReachTask):
         return super().make_batch_env(inits)
 
 
-ENVS = ("toy-reach", "toy-kill-once", "toy-killer")
-SPEC = {"env": ",".join(ENVS), "spaces": "P", "seeds": "0-1", "epochs": "2", "eval-id": "3", "eval-ood": "4"}
+ENVS = ("toy-kill-once", "toy-killer", "toy-reach")
+SPEC = {"env": ",".join(ENVS), "spaces": "P", "seeds": "1", "epochs": "2", "eval-id": "3", "eval-ood": "4"}
+"""Three runs on two workers, toy-reach's last: it waits in the pool's queue when the first
+worker dies, so the old pool failed it too."""
 ONE = {"env": "toy-reach", "spaces": "P", "seeds": "1", "epochs": "1", "eval-id": "2", "eval-ood": "2"}
 
 
@@ -83,18 +86,14 @@ def killed_sweep(tmp_path_factory):
 
 def test_a_dead_worker_is_charged_to_its_own_run_only(killed_sweep):
     out, outcome, index = killed_sweep
-    by_env = {env: {n: e for n, e in index.items() if n.startswith(env + "-")} for env in ENVS}
-    for entry in by_env["toy-reach"].values():
-        assert entry["state"] == "done" and entry["attempts"] == 1 and "failed_attempts" not in entry, entry
-    once = sorted(by_env["toy-kill-once"].values(), key=lambda e: e["attempts"])
-    assert [e["state"] for e in once] == ["done", "done"] and [e["attempts"] for e in once] == [1, 2]
-    assert "failed_attempts" not in once[0]
-    (why,) = once[1]["failed_attempts"]
+    once, killer, reach = (index[f"{env}-mlp-P-seed0-demo0-eval1000"] for env in ENVS)
+    assert reach["state"] == "done" and reach["attempts"] == 1 and "failed_attempts" not in reach, reach
+    assert once["state"] == "done" and once["attempts"] == 2
+    (why,) = once["failed_attempts"]
     assert why.startswith("WorkerDied: its worker (pid ") and "killed by SIGKILL" in why
-    assert sorted(outcome.failed) == sorted(by_env["toy-killer"])
-    for entry in by_env["toy-killer"].values():
-        assert entry["state"] == "failed" and entry["attempts"] == 2
-        assert entry["error"].startswith("WorkerDied: ") and "killed by SIGKILL" in entry["error"]
+    assert outcome.failed == ("toy-killer-mlp-P-seed0-demo0-eval1000",)
+    assert killer["state"] == "failed" and killer["attempts"] == 2
+    assert killer["error"].startswith("WorkerDied: ") and "killed by SIGKILL" in killer["error"]
 
 
 def test_status_agrees_with_the_index_after_dead_workers(killed_sweep, capsys):
@@ -145,6 +144,10 @@ def _sweep_dir(tmp_path: Path) -> Path:
     return out
 
 
+def _holder(out: Path) -> int:
+    return json.loads((out / "sweep.lock").read_text())["pid"]
+
+
 def test_a_stale_lock_is_taken_only_when_its_workers_are_gone(tmp_path):
     out = _sweep_dir(tmp_path)
     dead = 2**22 + 12345
@@ -154,20 +157,23 @@ def test_a_stale_lock_is_taken_only_when_its_workers_are_gone(tmp_path):
     try:
         write_json_atomic(out / "runs/a/running.json", {"pid": worker.pid, "host": HOST})
         with pytest.raises(ValueError, match=r"are still running in live workers \(a: the pids"):
-            _sweep(out)
-        assert json.loads((out / "sweep.lock").read_text())["pid"] == dead
+            with lock(out):
+                pass
+        assert _holder(out) == dead
     finally:
         worker.kill()
         worker.wait()
-    outcome = _sweep(out)
-    assert len(outcome.done) == 1 and not (out / "sweep.lock").exists()
+    with lock(out):
+        assert _holder(out) == os.getpid()
+    assert not (out / "sweep.lock").exists()
 
 
 @pytest.mark.parametrize("content", ["[]", "{garbled", "", '{"pid": "12", "host": 3}'])
 def test_a_damaged_lock_is_taken_over(tmp_path, content):
     out = _sweep_dir(tmp_path)
     (out / "sweep.lock").write_text(content)
-    assert len(_sweep(out).done) == 1
+    with lock(out):
+        assert _holder(out) == os.getpid()
 
 
 @pytest.mark.parametrize("content", ["[]", "{garbled", '{"pid": "x", "host": null}'])
@@ -180,10 +186,18 @@ def test_a_damaged_running_json_is_an_interrupted_run(tmp_path, capsys, content)
     assert "1 interrupted" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("content", ["{garbled", "{}", "[]"])
-def test_a_damaged_results_json_is_named_and_the_run_runs_again(tmp_path, content):
-    out = tmp_path / "sweep"
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory) -> tuple[Path, str]:
+    out = tmp_path_factory.mktemp("finished") / "sweep"
     (name,) = _sweep(out).done
+    return out, name
+
+
+@pytest.mark.parametrize("content", ["{garbled", "{}", "[]"])
+def test_a_damaged_results_json_is_named_and_the_run_runs_again(tmp_path, finished_sweep, content):
+    out = tmp_path / "sweep"
+    shutil.copytree(finished_sweep[0], out)
+    name = finished_sweep[1]
     results = out / "runs" / name / "results.json"
     want = json.loads(results.read_text())["episodes"]
     results.write_text(content)
