@@ -201,11 +201,11 @@ def test_a_damaged_results_json_is_named_and_the_run_runs_again(tmp_path, finish
     results = out / "runs" / name / "results.json"
     want = json.loads(results.read_text())["episodes"]
     results.write_text(content)
-    assert sweep_status(out)["pending"] == [name]
+    assert sweep_status(out)["interrupted"] == [name]
     lines: list[str] = []
     outcome = _sweep(out, log=lines.append)
     assert outcome.done == (name,) and not outcome.skipped
-    assert any(f"{results}: damaged results file" in line for line in lines), lines
+    assert any(f"sweep: {results}: damaged" in line for line in lines), lines
     assert json.loads(results.read_text())["episodes"] == want
     assert (results.parent / "results.json.damaged").read_text() == content
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from pst.cli import main
 from pst.cli.sweep import parse_spec, read_spec_file
-from pst.eval.report import load_experiments
+from pst.eval.experiments import load_experiments
 from pst.fileio import write_json_atomic
 from pst.run import sweep
 from pst.run.index import sweep_status
@@ -192,14 +192,15 @@ def test_a_failed_run_is_tried_once_more_then_reported_while_the_others_go_on(po
 
 def test_status_tells_running_interrupted_and_pending_runs(tmp_path):
     out = tmp_path / "sweep"
-    names = ["a", "b", "c", "d", "e"]
+    names = ["a", "b", "c", "d", "e", "f"]
     write_json_atomic(out / "sweep.json", {"format": 1, "invocations": [], "runs": {n: {} for n in names}})
-    write_json_atomic(out / "runs" / "a" / "results.json", {"summary": [], "episodes": []})
+    write_json_atomic(out / "runs" / "a" / "results.json", {"config": {}, "evaluation": "not simulated"})
+    write_json_atomic(out / "runs" / "f" / "results.json", {})  # damaged: run again
     write_json_atomic(out / "runs" / "b" / "running.json", {"pid": os.getpid(), "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "c" / "running.json", {"pid": 2**22 + 12345, "host": os.uname().nodename})
     write_json_atomic(out / "runs" / "d" / "error.json", {"error": "RuntimeError: x"})
     states = sweep_status(out)
-    assert states == {"done": ["a"], "running": ["b"], "interrupted": ["c"], "failed": ["d"], "pending": ["e"]}
+    assert states == {"done": ["a"], "running": ["b"], "interrupted": ["c", "f"], "failed": ["d"], "pending": ["e"]}
     with pytest.raises(ValueError, match="holds no sweep"):
         sweep_status(tmp_path)
 
@@ -216,7 +217,9 @@ def test_pst_report_over_a_sweep(pool_sweep, tmp_path, capsys):
     comparisons = claims["t2-vs-p"]["comparisons"]
     assert sorted(c["where"] for c in comparisons) == ["toy-flaky · MLP", "toy-reach · MLP"]
     for c in comparisons:
-        assert len(c["a"]) == len(c["b"]) == 2 and c["verdict"] != "not measured"
+        # The toy tasks are no tasks of pst's, so no δ: the interval's own verdict only.
+        assert len(c["a"]) == len(c["b"]) == 2 and c["strict_verdict"] != "not measured"
+        assert c["margin"] is None and c["verdict"] == "not measured"
         assert c["ci"][0] <= c["diff"] <= c["ci"][1]
     for name in ("statistics.png", "toy-reach-mlp-default-2ep-demo0-eval1000-binned.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
@@ -285,3 +288,23 @@ def test_ray_writes_the_same_records_as_the_process_pool(local_ray, pool_sweep, 
     index = json.loads((out / "sweep.json").read_text())
     assert index["invocations"][0]["backend"] == "Ray (auto): each run asks for 1 CPU(s)"
     assert all(index["runs"][name]["attempts"] == 2 for name in outcome.failed)
+
+
+def test_a_damaged_results_file_is_named_kept_aside_and_its_run_run_again(tmp_path):
+    out = tmp_path / "sweep"
+    one = {**SPEC, "spaces": "P", "seeds": "0,"}
+    (name,) = _sweep(out, {"toy-reach": ReachTask()}, spec=one, report=False).done
+    results = out / "runs" / name / "results.json"
+    good = json.loads(results.read_text())
+    results.write_text('{"config": {"env": "toy-re')
+    assert sweep_status(out)["interrupted"] == [name]
+    lines: list[str] = []
+    outcome = run_sweep(
+        parse_spec(one, env_names=TOY), out, tasks={"toy-reach": ReachTask()}, bases={"mlp": tiny_base()},
+        device="cpu", log=lines.append, progress=False, report=False,
+    )  # fmt: skip
+    assert outcome.done == (name,) and not outcome.skipped
+    assert any(f"{results}: damaged run results" in line for line in lines)
+    assert (results.parent / "results.json.damaged").read_text() == '{"config": {"env": "toy-re'
+    assert json.loads(results.read_text())["episodes"] == good["episodes"]
+    assert sweep_status(out)["done"] == [name]

@@ -107,18 +107,18 @@ def _refuse_unless_stale(out: Path, path: Path) -> None:
 
 
 def damaged_results(run_dir: Path) -> str | None:
-    """What is wrong with the run's results.json, if it exists and is not a finished run's
-    (not JSON, not an object, no `summary` and `episodes` lists); None if it is one or is absent."""
+    """Why `run_dir`'s results.json cannot be reported (not JSON, no config or episodes: a run
+    killed while writing it before writes were atomic, or a file edited by hand), naming the
+    file; None where it is sound or absent."""
+    from pst.eval.experiments import check_results
+
     path = run_dir / RESULTS
     if not path.exists():
         return None
     try:
-        results = read_json(path, "results file", expect=dict, hint="the run is run again")
+        check_results(str(path), read_json(path, "run results", expect=dict, hint="the sweep runs it again"))
     except ValueError as err:
         return str(err)
-    missing = [key for key in ("summary", "episodes") if not isinstance(results.get(key), list)]
-    if missing:
-        return f"{path}: damaged results file, without its {' and '.join(missing)}; the run is run again"
     return None
 
 
@@ -130,10 +130,11 @@ def mark_done(entry: dict[str, Any], run_dir: Path) -> None:
 
 
 def sweep_status(out: str | os.PathLike) -> dict[str, list[str]]:
-    """Each run of the sweep in `out` by state, read from its directory: `done` (an intact
-    results.json), `running` (running.json of a live worker, or of another host), `interrupted`
-    (running.json of a worker no longer alive on this host, or a damaged one), `failed`
-    (error.json), `pending` (none of these, or a damaged results.json: a re-run runs it again)."""
+    """Each run of the sweep in `out` by state, read from its directory: `done` (a sound
+    results.json; a damaged one counts as `interrupted`, which a re-run runs again),
+    `running` (running.json of a live worker, or of another host), `interrupted` (running.json of
+    a worker no longer alive on this host, or a damaged one), `failed` (error.json), `pending`
+    (none of these)."""
     out = Path(out)
     if not (out / INDEX).exists():
         raise ValueError(f"out: {out} holds no sweep ({INDEX} not found)")
@@ -143,6 +144,8 @@ def sweep_status(out: str | os.PathLike) -> dict[str, list[str]]:
         run_dir = out / "runs" / name
         if (run_dir / RESULTS).exists() and damaged_results(run_dir) is None:
             states["done"].append(name)
+        elif (run_dir / RESULTS).exists():
+            states["interrupted"].append(name)
         elif (run_dir / RUNNING).exists():
             # Another host's worker is taken to run: this host cannot tell.
             alive = _running_here(run_dir / RUNNING) is not False

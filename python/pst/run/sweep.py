@@ -349,15 +349,16 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
 
     def finished(r: SweepRun) -> bool:
         run_dir = out / "runs" / r.name
-        problem = damaged_results(run_dir)
-        if problem is not None:
-            # Kept for a look, out of the way of the run that writes it again.
-            (run_dir / RESULTS).replace(run_dir / f"{RESULTS}.damaged")
-            write(f"sweep: {problem} (moved aside to {RESULTS}.damaged)")
+        damaged = damaged_results(run_dir)
+        if damaged is not None:
+            # Kept beside the run, not deleted: nothing the user had is lost.
+            aside = (run_dir / RESULTS).replace(run_dir / f"{RESULTS}.damaged")
+            write(f"sweep: {damaged}; kept as {aside}, the run runs again")
         return (run_dir / RESULTS).exists()
 
-    skipped = [r for r, _ in runs if finished(r)]
-    todo = [(r, cfg) for r, cfg in runs if not finished(r)]
+    before = {r.name: finished(r) for r, _ in runs}
+    skipped = [r for r, _ in runs if before[r.name]]
+    todo = [(r, cfg) for r, cfg in runs if not before[r.name]]
     for r in skipped:
         mark_done(entries[r.name], out / "runs" / r.name)
     save()
