@@ -1,7 +1,8 @@
 """pst's LeRobotDataset v3.0 import and export against the real LeRobot 0.6.1: a dataset LeRobot's
 own API writes imports into pst and trains with `train.py --data`; a pst export loads in
 LeRobot with no conversion, holds pst's numbers bit for bit, and comes back bit-exactly after
-LeRobot rewrites it through its own API. Runs in the venv of `make lerobot-env`."""
+LeRobot rewrites it through its own API or edits it with its dataset tools. Runs in the venv of
+`make lerobot-env`."""
 
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ pytest.importorskip(
 
 import pyarrow as pa  # noqa: E402
 from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
-from pst.data.dataset import Layout, read_dataset, write_dataset  # noqa: E402
+from pst.data.dataset import Dataset, Layout, read_dataset, write_dataset  # noqa: E402
 from pst.data.episode import Episode  # noqa: E402
 from pst.data.lerobot import export_lerobot, import_lerobot  # noqa: E402
 from pst.transforms.observation import Observation  # noqa: E402
@@ -190,3 +191,16 @@ def _same(a, b, per_episode_extras: bool) -> bool:
         if per_episode_extras:
             assert x.init.tobytes() == y.init.tobytes() and x.meta == y.meta
     return True
+
+
+def test_a_pst_export_edited_by_lerobots_dataset_tools_keeps_pst_metadata(tmp_path):
+    """LeRobot's own editing (`delete_episodes`, what `lerobot-edit-dataset` runs) rebuilds the
+    folder; the kept episodes import with pst's numbers, layout, metadata and success."""
+    from lerobot.datasets.dataset_tools import delete_episodes
+
+    _write_pst(tmp_path / "pusht.mcap")
+    data = read_dataset(tmp_path / "pusht.mcap")
+    export_lerobot(data, tmp_path / "lr")
+    delete_episodes(LeRobotDataset("local/pst", root=tmp_path / "lr"), [1], tmp_path / "edited", "local/edited")
+    kept = Dataset(episodes=[data.episodes[0], data.episodes[2]], metadata=data.metadata)
+    assert _same(import_lerobot(tmp_path / "edited"), kept, per_episode_extras=False)
