@@ -32,12 +32,13 @@ test-python-all:  ## pytest with the slow tests
 
 # The cargo checks build in the dev profile (target/debug), the tests in release: neither
 # invalidates the other's artefacts, and clippy and rustdoc share the dependencies' metadata.
-lint:  ## rustfmt, clippy and rustdoc with warnings as errors; ruff lint and format; the stub against the extension
+lint:  ## rustfmt, clippy and rustdoc with warnings as errors; ruff lint and format; mypy over the package (mypy.ini); the stub against the extension
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
+	$(PYTHON) -m mypy
 	$(PYTHON) -m mypy.stubtest pst._native
 
 bench: bench-rust bench-python  ## every benchmark of docs/BENCHMARKS.md, each printing pst against its baseline

@@ -1,6 +1,8 @@
-"""The package's layers hold: no module imports a higher layer (docs/ARCHITECTURE.md).
+"""The package's layers hold: no module imports a higher layer, and no two modules import each
+other, even through others (docs/ARCHITECTURE.md).
 
-Two checks. Statically, every `import` of a pst module anywhere in a file (functions
+Three checks. No cycle among the files: every import counts, in functions and under
+`TYPE_CHECKING` too (a type-only cycle is still two modules that cannot be read apart). Statically, every `import` of a pst module anywhere in a file (functions
 included, `if TYPE_CHECKING:` blocks excepted: type-only references run nothing) names the
 same or a lower layer. Dynamically, each layer's modules import in a fresh interpreter in
 which every higher layer is blocked, so an import the static scan cannot see (one built at
@@ -52,12 +54,13 @@ def _level(name: str) -> int:
     return _LEVEL[key]
 
 
-def _imports(tree: ast.Module) -> list[tuple[str, int]]:
-    """`(module, line)` of each runtime import of a pst module in `tree`."""
+def _imports(tree: ast.Module, *, type_only: bool = False) -> list[tuple[str, int]]:
+    """`(module, line)` of each runtime import of a pst module in `tree`; with `type_only`, the
+    imports under `if TYPE_CHECKING:` too."""
     found: list[tuple[str, int]] = []
 
     def visit(node: ast.AST) -> None:
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+        if not type_only and isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
             for child in node.orelse:
                 visit(child)
             return
@@ -94,6 +97,59 @@ def test_no_module_imports_a_higher_layer():
             if _level(name) > _level(module):
                 violations.append(f"{path.relative_to(PACKAGE.parent)}:{line}: {module} imports {name}")
     assert not violations, "imports of a higher layer:\n" + "\n".join(violations)
+
+
+def _file(name: str) -> str | None:
+    """The module of SOURCES that `name` (a module, or a name in one) lives in."""
+    modules = {_module_name(p) for p in SOURCES}
+    while name and name not in modules:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycle_between_modules():
+    graph: dict[str, set[str]] = {}
+    for path in SOURCES:
+        module = _module_name(path)
+        tree = ast.parse(path.read_text(), str(path))
+        graph[module] = {f for name, _ in _imports(tree, type_only=True) if (f := _file(name)) not in (None, module)}
+    assert not _cycles(graph), f"modules importing each other (through any chain): {_cycles(graph)}"
+
+
+def test_the_cycle_check_finds_a_cycle():
+    assert _cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
 # The child imports the layers bottom-up in one fresh interpreter: layer i's modules are imported

@@ -43,7 +43,7 @@ def remove_stale_temps(path: str | os.PathLike) -> list[Path]:
     is being written."""
     path = Path(path)
     pattern = re.compile(rf"\.{re.escape(path.name)}\.(\d+)(?:\.[0-9a-f]+)?\.tmp")
-    removed = []
+    removed: list[Path] = []
     try:
         candidates = list(path.parent.iterdir())
     except OSError:
@@ -85,7 +85,7 @@ def _named_error(err: OSError, tmp: Path, path: Path) -> OSError | None:
 
 def write_atomic(
     path: str | os.PathLike,
-    write: Callable[[IO[bytes]], None],
+    write: Callable[[IO[bytes]], object],
     *,
     before_replace: Callable[[], None] | None = None,
 ) -> Path:

@@ -176,6 +176,7 @@ def teleop(
             if phase == "waiting" and mouse is not None:
                 phase = "running"
             if phase == "running":
+                assert mouse is not None  # running starts at the first mouse movement
                 action = binding.action(mouse, config.window)
                 recorder.observations.append(binding.observation(recorder.obs))
                 recorder.obs, reward, terminated, truncated, info = env.step(action)

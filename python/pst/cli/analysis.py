@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,8 +17,11 @@ from pst.run.config import SPACES, resolve_auto, variants
 from pst.tasks import TASK_NAMES
 from pst.transforms.locality import AUTO_LAM
 
+if TYPE_CHECKING:
+    from pst.data.dataset import Dataset
 
-def _demonstrations(args: argparse.Namespace):
+
+def _demonstrations(args: argparse.Namespace) -> Dataset:
     """The dataset's episodes and layout, refusing what no λ or coverage can be measured on."""
     data = read_dataset_arg(args.dataset)
     layout = data.metadata.layout
@@ -105,8 +109,8 @@ def _run_lambda(args: argparse.Namespace) -> int:
     print("share of demonstrated steps clipped, by λ:")
     print(f"  {'λ':>8}" + "".join(f"  {n:>{max(len(n), 6)}}" for n in dist.names))
     for lam in lam_grid(dist, 10):
-        cells = (f"  {100 * s:>{max(len(n), 6) - 1}.1f}%" for n, s in zip(dist.names, dist.beyond(lam)))
-        print(f"  {lam:>8.4g}" + "".join(cells))
+        row = "".join(f"  {100 * s:>{max(len(n), 6) - 1}.1f}%" for n, s in zip(dist.names, dist.beyond(lam)))
+        print(f"  {lam:>8.4g}" + row)
     if args.plot is not None:
         print(f"wrote {args.plot}")
     return 0

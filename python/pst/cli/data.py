@@ -3,13 +3,19 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from pst.cli.args import radii, seed_value, writable
 from pst.cli.errors import UsageError
 from pst.tasks import TASK_NAMES
+
+if TYPE_CHECKING:
+    from pst.data.dataset import Dataset, Layout
+    from pst.data.episode import Episode
 
 
 def add_collect(subparsers: argparse._SubParsersAction) -> None:
@@ -66,7 +72,7 @@ def add_info(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_info)
 
 
-def read_dataset_arg(path: Path):
+def read_dataset_arg(path: Path) -> Dataset:
     """The dataset of the `dataset` argument, read with every CRC checked."""
     from pst.data.dataset import read_dataset
 
@@ -112,7 +118,7 @@ def task_lam(task: str) -> tuple[float, ...]:
     return (get_task(task).spec.default_lam,) if task in TASK_NAMES else ()
 
 
-def _print_locality(episodes, layout, lams: tuple[float, ...]) -> None:
+def _print_locality(episodes: Sequence[Episode], layout: Layout, lams: tuple[float, ...]) -> None:
     """Percentiles of every entity's and target's distance from the EE, and the share beyond
     each λ: the states whose position T2 would move onto its ball."""
     from pst.transforms.locality import ee_distances

@@ -76,13 +76,13 @@ def window_index(lengths: Sequence[int], history: int, chunk: int) -> WindowInde
     """Window rows for episodes of the given lengths, laid end to end along time."""
     if history < 1 or chunk < 1:
         raise ValueError(f"history, chunk: expected >= 1, got {history}, {chunk}")
-    lengths = np.asarray(lengths, dtype=np.int64)
-    if lengths.ndim != 1 or len(lengths) == 0 or np.any(lengths < 1):
-        raise ValueError(f"lengths: expected a non-empty (E,) array of lengths >= 1, got {lengths.tolist()}")
-    episode = np.repeat(np.arange(len(lengths)), lengths)
-    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    steps = np.asarray(lengths, dtype=np.int64)
+    if steps.ndim != 1 or len(steps) == 0 or np.any(steps < 1):
+        raise ValueError(f"lengths: expected a non-empty (E,) array of lengths >= 1, got {steps.tolist()}")
+    episode = np.repeat(np.arange(len(steps)), steps)
+    starts = np.concatenate([[0], np.cumsum(steps)[:-1]])
     step = np.arange(len(episode)) - starts[episode]
-    last = (lengths - 1)[episode][:, None]
+    last = (steps - 1)[episode][:, None]
     obs = starts[episode][:, None] + np.clip(step[:, None] + np.arange(1 - history, 1)[None, :], 0, last)
     actions = starts[episode][:, None] + np.clip(step[:, None] + np.arange(1 - history, chunk + 1 - history)[None, :], 0, last)
     return WindowIndex(obs=obs, actions=actions, episode=episode, step=step)

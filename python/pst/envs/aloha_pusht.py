@@ -152,7 +152,8 @@ class Realism:
 
     @classmethod
     def ideal(cls) -> Realism:
-        return cls(**{f.name: 0 if f.name == "tracker_latency" else 0.0 for f in dataclasses.fields(cls)})
+        zeros: dict[str, Any] = {f.name: 0 if f.name == "tracker_latency" else 0.0 for f in dataclasses.fields(cls)}
+        return cls(**zeros)
 
 
 def assets_dir() -> Path:

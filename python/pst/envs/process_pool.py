@@ -113,8 +113,8 @@ class ProcessBatchEnv:
             raise
 
     def _gather(self) -> list[Any]:
-        out = []
-        errors = []
+        out: list[Any] = []
+        errors: list[str] = []
         for conn in self._conns:
             try:
                 status, payload = conn.recv()

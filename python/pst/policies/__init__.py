@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from pst.policies.base import Batch, PolicyNetwork
@@ -33,7 +34,7 @@ def make_policy(config: PolicyConfig, d_in: int, d_out: int) -> PolicyNetwork:
     return _network(entry)(config, d_in, d_out)
 
 
-def _network(entry: PolicyClass) -> type[PolicyNetwork]:
+def _network(entry: PolicyClass) -> Callable[[PolicyConfig, int, int], PolicyNetwork]:
     module, _, name = entry.network.partition(":")
     return getattr(importlib.import_module(module), name)
 

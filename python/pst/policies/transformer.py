@@ -175,7 +175,8 @@ class TransformerForDiffusion(nn.Module):
     def optim_groups(self, weight_decay: float) -> list[dict]:
         """AdamW groups as Chi et al. build them: decay on the weights of linear layers
         (attention projections included), none on biases, LayerNorms and positional embeddings."""
-        decay, no_decay = [], []
+        decay: list[torch.nn.Parameter] = []
+        no_decay: list[torch.nn.Parameter] = []
         for module in self.modules():
             for name, p in module.named_parameters(recurse=False):
                 (decay if name == "weight" and isinstance(module, nn.Linear) else no_decay).append(p)

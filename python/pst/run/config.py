@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal, get_args
+from typing import TYPE_CHECKING, Any, Literal, TypeVar, get_args
 
 from pst.eval.sets import EVAL_SEED
 from pst.policies.config import POLICIES, PolicyType
@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 
 Device = Literal["auto", "cpu", "cuda"]
 SPACES: tuple[Kind, ...] = get_args(Kind)
+Lam = TypeVar("Lam", bound=float | str)
 DEVICES: tuple[Device, ...] = get_args(Device)
 
 
@@ -79,14 +80,15 @@ class RunConfig:
         """`(space, lam, seed)` of every training, λ None outside T2."""
         if AUTO_LAM in self.lams:
             raise ValueError("lams: 'auto' is not resolved yet; resolve_lam replaces it with the demonstrations' λ")
-        return [(s, lam, seed) for s, lam in variants(self.spaces, self.lams) for seed in self.seeds]
+        resolved = tuple(float(lam) for lam in self.lams)
+        return [(s, lam, seed) for s, lam in variants(self.spaces, resolved) for seed in self.seeds]
 
     def tag(self, space: Kind, lam: float | None) -> str:
         """Directory name of a variant of this run: `T2-lam150` when the run ablates λ, else the space."""
         return tag(space, lam, name_lam=len(self.lams) > 1)
 
 
-def variants(spaces: tuple[Kind, ...], lams: tuple[float | str, ...]) -> list[tuple[Kind, float | str | None]]:
+def variants(spaces: tuple[Kind, ...], lams: tuple[Lam, ...]) -> list[tuple[Kind, Lam | None]]:
     """The `(space, lam)` pairs of `spaces`, T2 once per λ of `lams`, λ None outside T2."""
     return [(s, lam) for s in spaces for lam in (lams if s == "T2" else (None,))]
 
@@ -174,7 +176,7 @@ def make_run_config(
     train = made.train
     # T2 with each λ, built now: the problem space's own check of λ, before any work is done.
     for lam in lams:
-        if lam != AUTO_LAM:
+        if not isinstance(lam, str):  # `auto` is checked once resolved
             task.problem_space("T2", lam, train.policy.history, train.policy.chunk)
     if epochs is not None:
         train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))

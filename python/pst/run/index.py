@@ -26,7 +26,10 @@ def read_index(out: Path) -> dict[str, Any]:
     path = out / INDEX
     if not path.exists():
         return {"format": 1, "invocations": [], "runs": {}}
-    return read_json(path, "sweep index", expect=dict, hint=f"delete it, or use another --out than {out}")
+    index: dict[str, Any] = read_json(
+        path, "sweep index", expect=dict, hint=f"delete it, or use another --out than {out}"
+    )
+    return index
 
 
 @contextlib.contextmanager

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pst.eval.report import episode_records, reward_digits, summary, write_report
-from pst.eval.rollout import rollout
+from pst.eval.rollout import RolloutResult, rollout
 from pst.eval.sets import EvalSets, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
 from pst.run.config import RunConfig, resolve_auto
@@ -120,9 +120,11 @@ def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
         write_json_atomic(run_dir / "run_config.json", json.loads(json.dumps(cfg.to_dict())))
 
 
-def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int, progress: bool = True):
+def evaluate_checkpoint(
+    checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int, progress: bool = True
+) -> RolloutResult:
     """Roll out the agent of `checkpoint` on the whole evaluation set at once; `seed` drives
-    any sampling noise of the policy. Returns a `RolloutResult`."""
+    any sampling noise of the policy."""
     from pst.train import Agent
 
     agent = Agent.from_checkpoint(checkpoint, device=device, seed=seed)
@@ -252,7 +254,7 @@ def _trained_only(
     lam_choice: dict[str, Any] | None,
     command: str,
     timings: dict[str, float],
-    log,
+    log: Log,
 ) -> dict[str, Any]:
     """results.json of a run that cannot be evaluated: the trainings and why there is no evaluation."""
     from pst.tasks import TASK_NAMES

@@ -48,7 +48,7 @@ def _finished(out_dir: Path) -> bool:
     from pst.train import RUN_JSON_NAME
 
     try:
-        return json.loads((out_dir / RUN_JSON_NAME).read_text()).get("status") == "finished"
+        return bool(json.loads((out_dir / RUN_JSON_NAME).read_text()).get("status") == "finished")
     except (OSError, ValueError):
         return False
 

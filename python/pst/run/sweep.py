@@ -35,7 +35,7 @@ from pst.eval.sets import EVAL_SEED
 from pst.fileio import write_json_atomic
 from pst.run.config import SPACES, Device, RunConfig, make_run_config, tag
 from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, lock, mark_done, read_index
-from pst.run.job import check_resumable, collect_or_load, dataset_path, resolve_lam
+from pst.run.job import Log, check_resumable, collect_or_load, dataset_path, resolve_lam
 from pst.run.pool import ProcessPool
 from pst.run.provenance import git_commit
 from pst.run.schedule import worker_threads
@@ -70,7 +70,8 @@ class SweepSpec:
     eval_ood: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        plain: dict[str, Any] = json.loads(json.dumps(dataclasses.asdict(self)))
+        return plain
 
 
 @dataclass(frozen=True)
@@ -149,7 +150,7 @@ def _task(cfg: RunConfig, tasks: Mapping[str, Task]) -> Task:
 
 
 def prepare(
-    runs: list[SweepRun], *, tasks: Mapping[str, Task] | None = None, log=print
+    runs: list[SweepRun], *, tasks: Mapping[str, Task] | None = None, log: Log = print
 ) -> list[tuple[SweepRun, RunConfig]]:
     """Collect (or reuse) each dataset once and resolve every run's λ with it; a run's resolved
     configuration is what its run_config.json holds. A T2 run at a given λ equal to the `auto` λ
@@ -223,14 +224,14 @@ class _Ray:
             else:
                 ray.init(address=address)
         self.ray = ray
-        self.resources = dict(num_cpus=threads, num_gpus=gpus, max_retries=0)
+        self.resources: dict[str, Any] = dict(num_cpus=threads, num_gpus=gpus, max_retries=0)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Any:
         return self.ray.remote(**self.resources)(fn).remote(*args)
 
     def wait(self, handles: list, timeout: float) -> list[tuple[Any, Any, BaseException | None]]:
         ready, _ = self.ray.wait(list(handles), num_returns=len(handles), timeout=timeout)
-        out = []
+        out: list[tuple[Any, Any, BaseException | None]] = []
         for ref in ready:
             try:
                 out.append((ref, self.ray.get(ref), None))
@@ -282,7 +283,7 @@ def run_sweep(
     tasks: Mapping[str, Task] | None = None,
     bases: Mapping[PolicyType, TrainConfig] | None = None,
     command: str = "",
-    log=print,
+    log: Log = print,
     progress: bool = True,
     report: bool = True,
 ) -> SweepOutcome:
@@ -310,7 +311,20 @@ def run_sweep(
         return _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, progress, report)
 
 
-def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, progress, report) -> SweepOutcome:
+def _run(
+    runs: list[tuple[SweepRun, RunConfig]],
+    spec: SweepSpec,
+    out: Path,
+    ray: str | None,
+    workers: int | None,
+    threads: int | None,
+    device: Device,
+    tasks: Mapping[str, Task],
+    command: str,
+    log: Log,
+    progress: bool,
+    report: bool,
+) -> SweepOutcome:
     """`run_sweep` once its runs are resolved and checked and its directory locked."""
     from tqdm.auto import tqdm
 
@@ -359,7 +373,7 @@ def _run(runs, spec, out, ray, workers, threads, device, tasks, command, log, pr
         total=len(runs), initial=len(skipped), desc="sweep", unit="run", dynamic_ncols=True, disable=not progress
     )
 
-    def submit(r: SweepRun, cfg: RunConfig):
+    def submit(r: SweepRun, cfg: RunConfig) -> Any:
         run_dir = out / "runs" / r.name
         (run_dir / ERROR).unlink(missing_ok=True)
         entries[r.name]["attempts"] += 1

@@ -190,7 +190,7 @@ def lam_grid(dist: EEDistances, n: int = 50) -> np.ndarray:
 
 
 def plot_clipped_curve(
-    dist: EEDistances, choice: LambdaChoice, path, title: str, reference: float | None = None
+    dist: EEDistances, choice: LambdaChoice, path: str | Path, title: str, reference: float | None = None
 ) -> Path:
     """Share of demonstrated steps T2 clips against λ, one line per entity and target; the
     chosen λ (and `reference`, e.g. the task's paper λ) marked. Written as PNG to `path`."""

@@ -122,7 +122,8 @@ class ProblemSpace:
                 raise ValueError(f"{name}: expected an int >= 1, got {value!r}")
         # Input and action columns are named separately, so an observed and a commanded
         # "gripper" may share a name.
-        obs_seen, action_seen = {"ee"}, set()
+        obs_seen: set[str] = {"ee"}
+        action_seen: set[str] = set()
         for group in _NAME_FIELDS:
             names = getattr(self, group)
             seen = action_seen if group == "action_extra_names" else obs_seen
@@ -315,6 +316,7 @@ class ProblemSpace:
             tgt_pos = points_to_frame(frame, tgt.reshape(B, T * F, d)).reshape(B, T, F, d)
             ee_pos, ent_pos = ee[..., :d], ent[..., :d]
             if self.kind == "T2":
+                assert self.lam is not None  # __post_init__ requires λ for T2
                 lam = float(self.lam)
                 ee_pos, ent_pos, tgt_pos = (
                     _native.project_to_ball(np.ascontiguousarray(p), lam) for p in (ee_pos, ent_pos, tgt_pos)

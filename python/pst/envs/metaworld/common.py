@@ -217,7 +217,7 @@ class MetaWorldEnv(gym.Env[dict, np.ndarray], abc.ABC):
         self._place(pose)
         mujoco.mj_forward(self.model, self.data)
         self._steps = 0
-        _, info = self._evaluate(np.zeros(self.action_space.shape))
+        _, info = self._evaluate(np.zeros(self.action_space.shape or ()))
         self._initial_distance = info["distance"]
         info["initial_distance"] = self._initial_distance
         return self._observe(), info
