@@ -1,7 +1,7 @@
 """The `pst` command: `pst collect`, `pst teleop`, `pst info`, `pst lambda`, `pst coverage`,
 `pst import`, `pst export`, `pst serve`, `pst sweep`, `pst report` (also `python -m pst`).
 
-One module per group of commands (`data`, `teleop`, `analysis`, `sweep`); each subcommand is one
+One module per group of commands (`data`, `teleop`, `analysis`, `interop`, `serve`, `sweep`); each subcommand is one
 `add_<name>(subparsers)` function that declares its options and sets `run` to the function that
 executes it, and adding a subcommand means adding one such function to `SUBCOMMANDS`. Argument
 values parse in `pst.cli.args`; errors end as one line (`pst.cli.errors.report_errors`, which
@@ -18,10 +18,10 @@ from pst import __version__
 from pst.cli.analysis import add_coverage, add_lambda
 from pst.cli.data import add_collect, add_info
 from pst.cli.errors import DEBUG_ENV, debug_requested, report_errors
+from pst.cli.interop import add_export_command, add_import_command
+from pst.cli.serve import add_serve
 from pst.cli.sweep import add_report, add_sweep
 from pst.cli.teleop import add_teleop
-from pst.data.interop import add_export_command, add_import_command
-from pst.deploy import add_serve_command
 
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_collect,
@@ -29,7 +29,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_info,
     add_lambda,
     add_coverage,
-    add_serve_command,
+    add_serve,
     add_import_command,
     add_export_command,
     add_sweep,

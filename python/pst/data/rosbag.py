@@ -34,7 +34,6 @@ Poses are SE(3): ``x, y, z, qw, qx, qy, qz`` in the bag's frames and units (metr
 
 from __future__ import annotations
 
-import argparse
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -454,82 +453,3 @@ def import_rosbag(bag: str | os.PathLike[str], spec: RosbagImport) -> Dataset:
         task=spec.task, params=params, seed=None, source="rosbag", layout=layout, pst_version=__version__
     )
     return Dataset(episodes=episodes, metadata=metadata)
-
-
-# ---- the command line ----------------------------------------------------------------------
-
-
-def _named(text: str) -> tuple[str, str]:
-    name, sep, value = text.partition("=")
-    if not sep or not name or not value:
-        raise argparse.ArgumentTypeError(f"expected NAME=TOPIC, got {text!r}")
-    return name, value
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of `pst import rosbag`."""
-    p.add_argument("bag", type=Path, metavar="BAG", help="a ROS 2 bag: its .mcap file or its rosbag2 folder")
-    p.add_argument(
-        "--ee", required=True, metavar="TOPIC", help="the EE pose: PoseStamped, TransformStamped or /tf:FRAME"
-    )
-    p.add_argument(
-        "--entity",
-        type=_named,
-        action="append",
-        default=[],
-        metavar="NAME=TOPIC",
-        help="a moving object's pose (repeat)",
-    )
-    p.add_argument(
-        "--target",
-        type=_named,
-        action="append",
-        default=[],
-        metavar="NAME=TOPIC|x,y,z",
-        help="a task point: a pose topic's position, or a fixed point (repeat)",
-    )
-    p.add_argument("--gripper", default=None, metavar="TOPIC[:JOINT]", help="the gripper's JointState (default: none)")
-    p.add_argument(
-        "--action-from",
-        default="ee",
-        metavar="ee|TOPIC",
-        help="the action: the next step's EE pose (ee), or a topic of commanded poses (default: ee)",
-    )
-    p.add_argument("--rate", type=float, required=True, metavar="HZ", help="the control rate to resample onto")
-    p.add_argument(
-        "--gap",
-        type=float,
-        default=DEFAULT_GAP_PERIODS,
-        metavar="N",
-        help="a stream silent for more than N control periods ends an episode (default: %(default)s)",
-    )
-    p.add_argument("--episode-topic", default=None, metavar="TOPIC", help="each message on it starts an episode")
-    p.add_argument("--task", default="rosbag", help="the dataset's task name (default: %(default)s)")
-    p.add_argument("--out", type=Path, required=True, help="the pst dataset to write (.mcap); replaced atomically")
-
-
-def spec_of_args(args: argparse.Namespace) -> RosbagImport:
-    """The `RosbagImport` of `pst import rosbag`'s parsed arguments."""
-
-    def target(name: str, value: str) -> tuple[str, Source | tuple[float, float, float]]:
-        if value.startswith("/"):
-            return name, Source.parse(value, f"--target {name}")
-        try:
-            point = tuple(float(v) for v in value.split(","))
-        except ValueError:
-            point = ()
-        if len(point) != 3 or not np.isfinite(point).all():
-            raise ValueError(f"--target {name}: expected a topic or a fixed point x,y,z, got {value!r}")
-        return name, point  # type: ignore[return-value]
-
-    return RosbagImport(
-        ee=Source.parse(args.ee, "--ee"),
-        entities=tuple((n, Source.parse(t, f"--entity {n}")) for n, t in args.entity),
-        targets=tuple(target(n, v) for n, v in args.target),
-        gripper=None if args.gripper is None else Source.parse(args.gripper, "--gripper"),
-        action_from=None if args.action_from == "ee" else Source.parse(args.action_from, "--action-from"),
-        rate=args.rate,
-        gap_periods=args.gap,
-        episode_topic=args.episode_topic,
-        task=args.task,
-    )

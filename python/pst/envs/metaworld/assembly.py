@@ -125,7 +125,8 @@ def valid_start(pose: np.ndarray) -> np.ndarray:
     return clear_of_peg(pose) & (ring_position(pose)[..., 1] >= RING_MIN_Y) & within_reach(pose)
 
 
-class _AssemblySim(CompiledOnce, SawyerNutAssemblyEnvV3):
+# metaworld's own bases disagree on __getstate__/__setstate__ (SawyerMocapBase, EzPickle).
+class _AssemblySim(CompiledOnce, SawyerNutAssemblyEnvV3):  # type: ignore[misc]
     """The stock env, its model compiled once per process."""
 
 

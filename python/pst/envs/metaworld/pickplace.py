@@ -63,7 +63,8 @@ def within_reach(pose: np.ndarray) -> np.ndarray:
     return np.hypot(pose[..., 0] - 0.005, pose[..., 1]) <= REACH_RADIUS
 
 
-class _CubePickPlaceSim(CompiledOnce, SawyerPickPlaceEnvV3):
+# metaworld's own bases disagree on __getstate__/__setstate__ (SawyerMocapBase, EzPickle).
+class _CubePickPlaceSim(CompiledOnce, SawyerPickPlaceEnvV3):  # type: ignore[misc]
     """The stock env with the cylinder swapped for a cube, compiled once per process."""
 
     def _edit_spec(self, spec: mujoco.MjSpec) -> None:

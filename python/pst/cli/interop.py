@@ -4,17 +4,23 @@
     pst import lerobot DIR --out DATASET.mcap [--column FEATURE=NAME ...]
     pst import rosbag BAG --ee TOPIC [--entity NAME=TOPIC] ... --rate HZ --out DATASET.mcap   (pst.data.rosbag)
 
-Each format's module does the work; this one declares the command lines. pyarrow and the
-ROS 2 decoders are imported only when their command runs.
+Each format's module does the work (pst.data.lerobot, pst.data.rosbag); this one declares the
+command lines. pyarrow and the ROS 2 decoders are imported only when their command runs.
 """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from pst.data.rosbag import add_arguments as rosbag_arguments
+import numpy as np
+
+from pst.data.rosbag import DEFAULT_GAP_PERIODS, RosbagImport, Source
 from pst.fileio import refuse_input_as_output
+
+if TYPE_CHECKING:
+    from pst.data.dataset import Dataset
 
 
 def _print_written(path: Path, n_episodes: int, n_steps: int) -> None:
@@ -89,15 +95,15 @@ def add_import_command(subparsers: argparse._SubParsersAction) -> None:
         "it into episodes at gaps or at an episode topic's messages, and resample each onto the control rate "
         "(linear for positions and joints, SLERP for quaternions). docs/DATASETS.md, 'Your own data'.",
     )
-    rosbag_arguments(rosbag)
+    _rosbag_arguments(rosbag)
     rosbag.set_defaults(run=_run_import_rosbag)
 
 
 def _run_import_rosbag(args: argparse.Namespace) -> int:
-    from pst.data.rosbag import import_rosbag, spec_of_args
+    from pst.data.rosbag import import_rosbag
 
     refuse_input_as_output(args.out, {"BAG": args.bag})
-    _write(import_rosbag(args.bag, spec_of_args(args)), args.out)
+    _write(import_rosbag(args.bag, _rosbag_spec(args)), args.out)
     return 0
 
 
@@ -116,10 +122,87 @@ def _run_import_lerobot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write(data, out: Path) -> None:
+def _write(data: Dataset, out: Path) -> None:
     """Write an imported `Dataset` to `out` and say what it holds."""
     from pst.data.dataset import write_dataset
 
     m = data.metadata
     write_dataset(out, data.episodes, layout=m.layout, task=m.task, params=m.params, seed=m.seed, source=m.source)
     _print_written(out, len(data.episodes), sum(len(e) for e in data.episodes))
+
+
+def _named(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"expected NAME=TOPIC, got {text!r}")
+    return name, value
+
+
+def _rosbag_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of `pst import rosbag`."""
+    p.add_argument("bag", type=Path, metavar="BAG", help="a ROS 2 bag: its .mcap file or its rosbag2 folder")
+    p.add_argument(
+        "--ee", required=True, metavar="TOPIC", help="the EE pose: PoseStamped, TransformStamped or /tf:FRAME"
+    )
+    p.add_argument(
+        "--entity",
+        type=_named,
+        action="append",
+        default=[],
+        metavar="NAME=TOPIC",
+        help="a moving object's pose (repeat)",
+    )
+    p.add_argument(
+        "--target",
+        type=_named,
+        action="append",
+        default=[],
+        metavar="NAME=TOPIC|x,y,z",
+        help="a task point: a pose topic's position, or a fixed point (repeat)",
+    )
+    p.add_argument("--gripper", default=None, metavar="TOPIC[:JOINT]", help="the gripper's JointState (default: none)")
+    p.add_argument(
+        "--action-from",
+        default="ee",
+        metavar="ee|TOPIC",
+        help="the action: the next step's EE pose (ee), or a topic of commanded poses (default: ee)",
+    )
+    p.add_argument("--rate", type=float, required=True, metavar="HZ", help="the control rate to resample onto")
+    p.add_argument(
+        "--gap",
+        type=float,
+        default=DEFAULT_GAP_PERIODS,
+        metavar="N",
+        help="a stream silent for more than N control periods ends an episode (default: %(default)s)",
+    )
+    p.add_argument("--episode-topic", default=None, metavar="TOPIC", help="each message on it starts an episode")
+    p.add_argument("--task", default="rosbag", help="the dataset's task name (default: %(default)s)")
+    p.add_argument("--out", type=Path, required=True, help="the pst dataset to write (.mcap); replaced atomically")
+
+
+def _rosbag_spec(args: argparse.Namespace) -> RosbagImport:
+    """The `RosbagImport` of `pst import rosbag`'s parsed arguments."""
+
+    def target(name: str, value: str) -> tuple[str, Source | tuple[float, float, float]]:
+        if value.startswith("/"):
+            return name, Source.parse(value, f"--target {name}")
+        try:
+            point = tuple(float(v) for v in value.split(","))
+        except ValueError:
+            point = ()
+        if len(point) != 3 or not np.isfinite(point).all():
+            raise ValueError(f"--target {name}: expected a topic or a fixed point x,y,z, got {value!r}")
+        x, y, z = point
+        return name, (x, y, z)
+
+    return RosbagImport(
+        ee=Source.parse(args.ee, "--ee"),
+        entities=tuple((n, Source.parse(t, f"--entity {n}")) for n, t in args.entity),
+        targets=tuple(target(n, v) for n, v in args.target),
+        gripper=None if args.gripper is None else Source.parse(args.gripper, "--gripper"),
+        action_from=None if args.action_from == "ee" else Source.parse(args.action_from, "--action-from"),
+        rate=args.rate,
+        gap_periods=args.gap,
+        episode_topic=args.episode_topic,
+        task=args.task,
+    )
