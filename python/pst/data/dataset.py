@@ -52,7 +52,7 @@ FORMAT_VERSION = _native.DATASET_FORMAT_VERSION
 
 Pose = Literal["SE2", "SE3"]
 
-_POSE_FIELDS: dict[str, tuple[str, ...]] = {
+_POSE_FIELDS: dict[Pose, tuple[str, ...]] = {
     "SE2": ("x", "y", "theta"),
     "SE3": ("x", "y", "z", "qw", "qx", "qy", "qz"),
 }

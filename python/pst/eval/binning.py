@@ -92,4 +92,4 @@ def binned_stats(values: np.ndarray, bins: np.ndarray, seeds: np.ndarray, n_bins
         with np.errstate(invalid="ignore", divide="ignore"):
             per_seed[i] = np.where(c > 0, sums / np.maximum(c, 1), np.nan)
     mean, std = across_seeds(per_seed)
-    return SeedStats(per_seed, mean, std, counts)
+    return SeedStats(per_seed, mean, std, counts if counts is not None else np.zeros(n_bins, dtype=np.int64))

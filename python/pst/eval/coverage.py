@@ -49,6 +49,7 @@ if TYPE_CHECKING:
     from pst.eval.sets import EvalSets
     from pst.tasks.base import Task
     from pst.transforms import ProblemSpace
+    from pst.transforms.problem_space import Kind
 
 States = Literal["initial", "expert"]
 """Which evaluation states are measured: each start's initial observation, or every
@@ -253,7 +254,7 @@ class CoverageReport:
 def coverage(
     task: Task,
     episodes: Sequence[Episode],
-    variants: Sequence[tuple[str, float | None]],
+    variants: Sequence[tuple[Kind, float | None]],
     sets: EvalSets,
     *,
     states: States = "initial",

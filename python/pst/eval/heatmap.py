@@ -109,6 +109,7 @@ def plot_heatmaps(
         ax.set_title(label)
         ax.set_xlabel("initial object x")
     axes[0][0].set_ylabel("initial object y")
+    assert image is not None  # `values` above holds at least one panel
     fig.colorbar(image, ax=axes[0].tolist(), label=colorbar_label, shrink=0.9)
     fig.suptitle(title)
     return save_figure(fig, path)

@@ -100,14 +100,15 @@ def rollout(policy: Policy, env: BatchEnv, horizon: int, *, progress: bool = Fal
         distance, success = info["distance"], info["is_success"]
     bar.close()
 
+    assert initial is not None  # the horizon is at least one step
     final_distance = np.asarray(distance, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        progress = np.where(initial > 0, 1.0 - final_distance / initial, 0.0)
+        gained = np.where(initial > 0, 1.0 - final_distance / initial, 0.0)
     return RolloutResult(
         final_reward=np.asarray(reward, dtype=np.float64),
         final_distance=final_distance,
         initial_distance=initial,
         success=np.asarray(success, dtype=bool),
-        progress=progress,
+        progress=gained,
         seconds=seconds,
     )

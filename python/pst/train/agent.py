@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 import torch
@@ -82,7 +83,7 @@ class Agent:
         """
         state = load_checkpoint(path)
         config = TrainConfig.from_dict(state["train_config"])
-        sampling = {"num_inference_steps": num_inference_steps, "sampler": sampler}
+        sampling: dict[str, Any] = {"num_inference_steps": num_inference_steps, "sampler": sampler}
         sampling = {k: v for k, v in sampling.items() if v is not None}
         if sampling:
             if config.policy.type != "diffusion":

@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from pst.data.dataset import _POINT_FIELDS, _POSE_FIELDS, Layout
+from pst.data.dataset import _POINT_FIELDS, _POSE_FIELDS, Layout, Pose
 from pst.data.episode import Episode
 from pst.transforms.observation import Observation
 
@@ -118,7 +118,7 @@ def _names(features: dict[str, Any], name: str, where: str) -> list[str] | None:
 
 def layout_of_names(
     features: dict[str, Any], where: str, col: dict[str, str]
-) -> tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+) -> tuple[Pose, tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
     """The pose group, entities, targets and extras that the state features' names spell."""
     state_col, env_col = col[STATE], col[ENV_STATE]
     if state_col not in features:
@@ -157,7 +157,7 @@ def layout_of_names(
 
 def make_layout(
     pst: Mapping[str, Any],
-    names: tuple[str, tuple[str, ...], tuple[str, ...], tuple[str, ...]],
+    names: tuple[Pose, tuple[str, ...], tuple[str, ...], tuple[str, ...]],
     features: dict[str, Any],
     fps: float,
     col: dict[str, str],
