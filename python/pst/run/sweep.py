@@ -36,7 +36,7 @@ from pst.fileio import write_json_atomic
 from pst.run.config import SPACES, Device, RunConfig, make_run_config, tag
 from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, damaged_results, lock, mark_done, read_index
 from pst.run.job import Log, check_resumable, collect_or_load, dataset_path, resolve_lam
-from pst.run.pool import ProcessPool
+from pst.run.pool import NotRun, ProcessPool
 from pst.run.provenance import git_commit
 from pst.run.schedule import worker_threads
 from pst.transforms.locality import AUTO_LAM
@@ -359,13 +359,15 @@ def _run(
     def save() -> None:
         write_json_atomic(out / INDEX, index)
 
+    write = tqdm.write if progress else log
+
     def finished(r: SweepRun) -> bool:
         run_dir = out / "runs" / r.name
         damaged = damaged_results(run_dir)
         if damaged is not None:
             # Kept beside the run, not deleted: nothing the user had is lost.
             aside = (run_dir / RESULTS).replace(run_dir / f"{RESULTS}.damaged")
-            log(f"sweep: {damaged}; kept as {aside}, the run runs again")
+            write(f"sweep: {damaged}; kept as {aside}, the run runs again")
         return (run_dir / RESULTS).exists()
 
     before = {r.name: finished(r) for r, _ in runs}
@@ -374,16 +376,15 @@ def _run(
     for r in skipped:
         mark_done(entries[r.name], out / "runs" / r.name)
     save()
-    write = tqdm.write if progress else log
     write(f"sweep: {len(runs)} runs, {len(skipped)} finished before, {len(todo)} to run; {where}")
     bar = tqdm(
         total=len(runs), initial=len(skipped), desc="sweep", unit="run", dynamic_ncols=True, disable=not progress
     )
 
-    def submit(r: SweepRun, cfg: RunConfig) -> Any:
+    def submit(r: SweepRun, cfg: RunConfig, *, attempt: bool = True) -> Any:
         run_dir = out / "runs" / r.name
         (run_dir / ERROR).unlink(missing_ok=True)
-        entries[r.name]["attempts"] += 1
+        entries[r.name]["attempts"] += attempt
         entries[r.name]["state"] = "submitted"
         return backend.submit(_run_one, cfg, str(run_dir), threads, tasks.get(cfg.env), f"{command}  # run {r.name}")
 
@@ -407,6 +408,10 @@ def _run(
                         f"[{len(skipped) + len(done)}/{len(runs)}] {r.name}: final reward ID {value['id']:.4g}, "
                         f"OOD {value['ood']:.4g} ({value['seconds']:.0f} s)"
                     )
+                elif isinstance(err, NotRun):
+                    # Another run's worker died and the pool with it: this run lost nothing but time.
+                    write(f"sweep: {r.name} was stopped by another run's dead worker; submitted again")
+                    pending[submit(r, cfg, attempt=False)] = (r, cfg)
                 elif entry["attempts"] < ATTEMPTS:
                     # Kept in the index: a result that needed a second attempt says why.
                     entry.setdefault("failed_attempts", []).append(_one_line(err))
@@ -414,6 +419,8 @@ def _run(
                     pending[submit(r, cfg)] = (r, cfg)
                 else:
                     entry.update(state="failed", error=_one_line(err))
+                    # A worker that died left its marker: the run is failed, not interrupted.
+                    (out / "runs" / r.name / RUNNING).unlink(missing_ok=True)
                     write_json_atomic(
                         out / "runs" / r.name / ERROR,
                         {"error": _one_line(err), "attempts": entry["attempts"], "traceback": _traceback(err)},
