@@ -46,12 +46,13 @@ test-lerobot:  ## the tests against the real LeRobot (tests/lerobot), in LEROBOT
 
 # The cargo checks build in the dev profile (target/debug), the tests in release: neither
 # invalidates the other's artefacts, and clippy and rustdoc share the dependencies' metadata.
-lint:  ## rustfmt, clippy and rustdoc with warnings as errors; ruff lint and format; the stub against the extension
+lint:  ## rustfmt, clippy and rustdoc with warnings as errors; ruff lint and format; mypy over the package (mypy.ini); the stub against the extension
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets -- -D warnings
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
+	$(PYTHON) -m mypy
 	$(PYTHON) -m mypy.stubtest pst._native
 
 docs:  ## rewrite the generated tables of README.md and docs/*.md from docs/runs (pst.eval.docs); then pst report

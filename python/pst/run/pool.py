@@ -66,7 +66,7 @@ def _tracked(task: int, fn: Callable[..., Any], *args: Any) -> Any:
     return fn(*args)
 
 
-def _exitcode(process: Any, timeout: float = 5.0) -> int | None:
+def _exitcode(process: multiprocessing.process.BaseProcess, timeout: float = 5.0) -> int | None:
     """The exit code of a pool's worker, once the executor's own thread (which reaps it too)
     has collected it; None if it still runs after `timeout` seconds."""
     deadline = time.monotonic() + timeout
