@@ -78,7 +78,7 @@ def _bound(multiple: float) -> str:
     return {-1.0: "−δ", 1.0: "δ"}[multiple]
 
 
-def rule_rows() -> list[tuple[str, str, str, str, str]]:
+def rule_rows() -> list[tuple[Kind, str, str, str, str]]:
     """Per kind: the claim, its region, when it holds and when it does not, in words, written
     from `REGIONS` (so the prose of SWEEPS.md and report.md is the rule `decide` applies)."""
     rows = []
@@ -159,16 +159,17 @@ def compare(
     """A comparison of per-seed values `a` and `b`; None or fewer than 2 values: not measured;
     no spread on either side: inconclusive (equal seeds do not make a difference certain)."""
     empty = np.zeros(0)
+    missing: Verdict = "not measured"
     if a is None or b is None:
-        return Comparison(where, what, kind, empty, empty, margin, None, None, None, *["not measured"] * 2, "no data")
+        return Comparison(where, what, kind, empty, empty, margin, None, None, None, missing, missing, "no data")
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.size < 2 or b.size < 2:
         note = f"{min(a.size, b.size)} seed(s); needs 2 per side"
-        return Comparison(where, what, kind, a, b, margin, None, None, None, *["not measured"] * 2, note)
+        return Comparison(where, what, kind, a, b, margin, None, None, None, missing, missing, note)
     if a.var() == 0.0 and b.var() == 0.0:
         note = "no spread across seeds on either side: no interval"
         diff = float(a.mean() - b.mean())
-        return Comparison(where, what, kind, a, b, margin, diff, None, None, *["inconclusive"] * 2, note)
+        return Comparison(where, what, kind, a, b, margin, diff, None, None, "inconclusive", "inconclusive", note)
     diff, lo, hi = welch_interval(a, b)
     practical: Verdict = "not measured" if margin is None else decide(kind, lo, hi, margin)
     note = "" if margin is not None else "no margin: pst has no such task"

@@ -161,6 +161,6 @@ def summary(records: list[dict]) -> list[dict[str, Any]]:
             entry[split] = {"episodes_per_seed": len(split_rows) // max(len(entry["seeds"]), 1)}
             for metric in METRICS:
                 mean, std = across_seeds(per_seed_means(split_rows, metric)) if split_rows else (np.nan, np.nan)
-                entry[split][metric] = {"mean": _finite_or_none(mean), "std": _finite_or_none(std)}
+                entry[split][metric] = {"mean": _finite_or_none(float(mean)), "std": _finite_or_none(float(std))}
         out.append(entry)
     return out
