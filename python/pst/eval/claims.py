@@ -78,10 +78,10 @@ def _bound(multiple: float) -> str:
     return {-1.0: "−δ", 1.0: "δ"}[multiple]
 
 
-def rule_rows() -> list[tuple[str, str, str, str, str]]:
+def rule_rows() -> list[tuple[Kind, str, str, str, str]]:
     """Per kind: the claim, its region, when it holds and when it does not, in words, written
     from `REGIONS` (so the prose of SWEEPS.md and report.md is the rule `decide` applies)."""
-    rows: list[tuple[str, str, str, str, str]] = []
+    rows: list[tuple[Kind, str, str, str, str]] = []
     for kind, (low, high) in REGIONS.items():
         lows, highs = ([_bound(low)] if math.isfinite(low) else []), ([_bound(high)] if math.isfinite(high) else [])
         inside = [f"{b} < A − B" for b in lows] + [f"A − B < {b}" for b in highs]
@@ -159,14 +159,13 @@ def compare(
     """A comparison of per-seed values `a` and `b`; None or fewer than 2 values: not measured;
     no spread on either side: inconclusive (equal seeds do not make a difference certain)."""
     empty = np.zeros(0)
+    missing: Verdict = "not measured"
     if a is None or b is None:
-        return Comparison(
-            where, what, kind, empty, empty, margin, None, None, None, "not measured", "not measured", "no data"
-        )
+        return Comparison(where, what, kind, empty, empty, margin, None, None, None, missing, missing, "no data")
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.size < 2 or b.size < 2:
         note = f"{min(a.size, b.size)} seed(s); needs 2 per side"
-        return Comparison(where, what, kind, a, b, margin, None, None, None, "not measured", "not measured", note)
+        return Comparison(where, what, kind, a, b, margin, None, None, None, missing, missing, note)
     if a.var() == 0.0 and b.var() == 0.0:
         note = "no spread across seeds on either side: no interval"
         diff = float(a.mean() - b.mean())
