@@ -302,6 +302,10 @@ def test_curve_admits_only_the_clients_keys(tmp_path, mlp_checkpoint):
         assert stat.S_IMODE(secret.stat().st_mode) == 0o600
     with pytest.raises(FileExistsError, match="server.key"):
         create_curve_keys(keys)
+    for names in [("",), ("server",), ("../robot",), ("a/b",), ("r", "r")]:
+        with pytest.raises(ValueError, match="clients: .* is not a file name of its own"):
+            create_curve_keys(tmp_path / "other", clients=names)
+    assert not (tmp_path / "other").exists()
     (keys / "clients" / "visitor.key").unlink()  # shut the visitor out
     runner = PolicyRunner(mlp_checkpoint, device="cpu")
     expected = PolicyRunner(mlp_checkpoint, device="cpu").act(_observation())

@@ -357,18 +357,21 @@ class PolicyRunner:
             history.append(obs)
         window = Observation.stack(list(history))[None]
         inferred = not self._queue
-        if inferred:
-            noise = self.agent.noise_state()
-            try:
-                chunk = self.agent.act(window)[0]
-            except BaseException:
-                self.agent.set_noise_state(noise)
-                raise
-            self._queue.extend(chunk)
-        else:
-            # Checked now, although no inference needs it yet: an observation accepted into the
-            # history that the next inference refused would make every act refused until a reset.
-            self.space.transform_obs(window)
+        try:
+            if inferred:
+                noise = self.agent.noise_state()
+                try:
+                    chunk = self.agent.act(window)[0]
+                except BaseException:
+                    self.agent.set_noise_state(noise)
+                    raise
+                self._queue.extend(chunk)
+            else:
+                # Checked now, although no inference needs it yet: an observation accepted into the
+                # history that the next inference refused would make every act refused until a reset.
+                self.space.transform_obs(window)
+        except ValueError as err:
+            raise ValueError(f"observation: the policy cannot act on the history it completes: {err}") from None
         self._history = history
         action = self._queue.popleft()
         self.latency.record(time.perf_counter() - start, inferred)
@@ -417,7 +420,7 @@ class _Answers:
         self._last: OrderedDict[str, tuple[int, bytes, bytes]] = OrderedDict()
 
     def answer(self, frame: bytes, frames: int) -> bytes:
-        """The reply to one request message, `frame` its first frame of `frames`."""
+        """The reply to one request message, `frame` its first frame of `frames`; never raises."""
         try:
             if frames != 1:
                 raise ValueError(f"request: expected one frame holding one JSON object, got {frames} frames")
@@ -426,20 +429,18 @@ class _Answers:
             except (ValueError, RecursionError) as err:
                 raise ValueError(f"request: not a UTF-8 JSON object ({_shown(str(err), 200)})") from None
             client, seq = self._numbering(request)
+            if seq is None:
+                return self._execute(request)
+            digest = hashlib.sha256(json.dumps(request, sort_keys=True).encode()).digest()
+            last = self._last.get(client)
+            if last is not None and seq <= last[0]:
+                if seq == last[0] and digest == last[1]:
+                    self._last.move_to_end(client)
+                    return last[2]
+                reason = "a different request" if seq == last[0] else f"seq {last[0]} already"
+                raise ValueError(f"request: seq {seq} of client {client!r} was answered for {reason}")
         except Exception as err:
             return _encode(_error_reply(err))
-        if seq is None:
-            return self._execute(request)
-        digest = hashlib.sha256(json.dumps(request, sort_keys=True).encode()).digest()
-        last = self._last.get(client)
-        if last is not None and seq <= last[0]:
-            if seq == last[0] and digest == last[1]:
-                self._last.move_to_end(client)
-                return last[2]
-            reason = "a different request" if seq == last[0] else f"seq {last[0]} already"
-            return _encode(
-                _error_reply(ValueError(f"request: seq {seq} of client {client!r} was answered for {reason}"))
-            )
         reply = self._execute(request)
         self._last[client] = (seq, digest, reply)
         self._last.move_to_end(client)
@@ -490,12 +491,16 @@ def create_curve_keys(directory: str | os.PathLike[str], clients: tuple[str, ...
     client out). Secret files are readable by their owner only.
 
     Raises:
+        ValueError: a client name that is no file name of its own (empty, a path, `server`, repeated).
         FileExistsError: a key file of these names exists (keys are never replaced).
     """
     import zmq.auth
 
     directory = Path(directory)
     names = ("server", *clients)
+    for name in clients:
+        if not name or name in (".", "..", "server") or "/" in name or os.sep in name or clients.count(name) > 1:
+            raise ValueError(f"clients: {name!r} is not a file name of its own (nor 'server', nor repeated)")
     for name in names:
         for path in (
             directory / f"{name}.key",
