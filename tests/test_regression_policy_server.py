@@ -357,10 +357,11 @@ def test_remote_policy_takes_numpy_arrays_as_the_runner_does(server, mlp_checkpo
             np.testing.assert_array_equal(remote.act(observation), runner.act(observation))
 
 
-def _fake_server(replies: list[bytes]) -> tuple[str, threading.Thread]:
-    """A REP socket that answers the info request, then each request with the next of `replies`."""
+def _fake_server(replies: list[bytes], **layout) -> tuple[str, threading.Thread]:
+    """A REP socket that answers the info request (of `layout`, by default PushT's), then each
+    request with the next of `replies`."""
     address = f"tcp://127.0.0.1:{free_port()}"
-    info = {"pose": "SE2", "entities": ["block"], "targets": ["goal"], "extras": [], "action_dim": 2}
+    info = {"pose": "SE2", "entities": ["block"], "targets": ["goal"], "extras": [], "action_dim": 2, **layout}
     sock = zmq.Context.instance().socket(zmq.REP)
     sock.setsockopt(zmq.LINGER, 0)
     sock.bind(address)
@@ -401,6 +402,16 @@ def test_remote_policy_checks_the_reply_against_info(reply, message):
         with pytest.raises(RuntimeError, match=message) as caught:
             remote.act(_observation())
     assert len(str(caught.value)) <= MAX_ERROR_CHARS + 200
+    thread.join(10)
+
+
+def test_remote_policy_refuses_to_send_a_request_over_the_limit():
+    names = [f"entity{i}" for i in range(20_000)]
+    address, thread = _fake_server([], pose="SE3", entities=names, targets=[])
+    pose = [0.123456789012345, 0.223456789012345, 0.323456789012345, 1.0, 0.0, 0.0, 0.0]  # 3 MB in all
+    with RemotePolicy(address, timeout_s=10) as remote:
+        with pytest.raises(ValueError, match=f"request: .* bytes, over the server's limit of {MAX_REQUEST_BYTES}"):
+            remote.act({"ee": pose, "entities": dict.fromkeys(names, pose)})
     thread.join(10)
 
 

@@ -393,6 +393,7 @@ MAX_ERROR_CHARS = 1000
 REPLY_CACHE_CLIENTS = 64
 """Clients whose last numbered reply the server keeps (the least recently seen is forgotten)."""
 MAX_CLIENT_CHARS = 64
+"""The longest `client` id a request may carry."""
 MAX_TIMEOUT_S = (2**31 - 1) / 1e3
 """ZeroMQ's longest socket timeout: 2**31 - 1 ms, 24.8 days."""
 _OPS = ("info", "reset", "act")
