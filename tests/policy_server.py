@@ -45,11 +45,11 @@ def running_server(runner: Any, **kwargs: Any) -> Iterator[ServerThread]:
     server = ServerThread(runner, **kwargs)
     server.thread.start()
     try:
-        assert server.ready.wait(30), f"the server did not bind: {server.failure!r}"
+        assert server.ready.wait(60), f"the server did not bind: {server.failure!r}"
         yield server
         assert server.alive, f"the server stopped: {server.failure!r}"
     finally:
         server.stop.set()
-        server.thread.join(30)
+        server.thread.join(60)
     assert not server.thread.is_alive()
     assert server.failure is None, f"the server failed: {server.failure!r}"

@@ -166,7 +166,7 @@ def test_serve_answers_a_remote_policy_with_the_in_process_actions(mlp_checkpoin
     inits = pusht.sample_initial_states("id", 1, 3)
     expected = _runner_actions(PolicyRunner(mlp_checkpoint, device="cpu"), pusht, inits)
     with running_server(PolicyRunner(mlp_checkpoint, device="cpu")) as server:
-        with RemotePolicy(server.address, timeout_s=10) as remote:
+        with RemotePolicy(server.address, timeout_s=60) as remote:
             assert remote.info["entities"] == ["block"] and remote.info["action_dim"] == 2
             np.testing.assert_array_equal(_runner_actions(remote, pusht, inits), expected)
             with pytest.raises(ValueError, match=r"observation.entities: .*missing \['block'\]"):

@@ -30,6 +30,11 @@ from pst.deploy import (
 )
 from pst.transforms.observation import Observation
 
+WAIT_S = 60
+"""How long a test waits for a reply it expects: generous, the machine may be loaded (a reply
+that is expected never to come is waited for less than a second)."""
+WAIT_MS = 1000 * WAIT_S
+
 
 @pytest.fixture(scope="module", autouse=True)
 def _one_thread():
@@ -53,7 +58,7 @@ def _observation(step: int = 0) -> dict:
     }
 
 
-def _exchange(address: str, frames: list[bytes], kind: int = zmq.REQ, timeout_ms: int = 10_000) -> list[bytes] | None:
+def _exchange(address: str, frames: list[bytes], kind: int = zmq.REQ, timeout_ms: int = WAIT_MS) -> list[bytes] | None:
     """Send `frames` as one message from a fresh `kind` socket; the reply's frames, or None
     when none came within `timeout_ms`."""
     sock = zmq.Context.instance().socket(kind)
@@ -69,7 +74,7 @@ def _exchange(address: str, frames: list[bytes], kind: int = zmq.REQ, timeout_ms
         sock.close()
 
 
-def _ask(address: str, request: dict | bytes, timeout_ms: int = 10_000) -> dict:
+def _ask(address: str, request: dict | bytes, timeout_ms: int = WAIT_MS) -> dict:
     data = request if isinstance(request, bytes) else json.dumps(request).encode()
     reply = _exchange(address, [data], timeout_ms=timeout_ms)
     assert reply is not None and len(reply) == 1, "no reply"
@@ -116,7 +121,13 @@ def test_raw_tcp_garbage_never_takes_the_next_clients_replies(server):
         digits = "".join(map(str, rng.integers(0, 10, 400))).encode()
         with socket.create_connection((host, int(port)), timeout=10) as raw:
             raw.sendall(digits + json.dumps({"op": "act", "observation": _observation()}).encode())
-        assert _ask(server.address, {"op": "info"}, timeout_ms=5_000)["ok"] is True
+        assert (
+            _ask(
+                server.address,
+                {"op": "info"},
+            )["ok"]
+            is True
+        )
 
 
 # ---- exposure: size limit, bounded errors -----------------------------------------------
@@ -181,10 +192,12 @@ def test_a_retried_act_is_answered_from_the_reply_cache_not_executed_twice(mlp_c
     fresh = PolicyRunner(mlp_checkpoint, device="cpu")
     expected = [fresh.act(_observation(step)) for step in range(4)]
     slow = SlowFirstAct(PolicyRunner(mlp_checkpoint, device="cpu"), delay_s=1.5)
-    with running_server(slow) as server, RemotePolicy(server.address, timeout_s=0.5) as remote:
+    with running_server(slow) as server, RemotePolicy(server.address, timeout_s=WAIT_S) as remote:
+        remote.close()  # the next request opens a socket with the short timeout
+        remote.timeout_s = 0.5
         with pytest.raises(TimeoutError, match="no reply within 0.5 s"):
             remote.act(_observation(0))
-        remote.timeout_s = 10.0
+        remote.timeout_s = WAIT_S
         # The retry: the same observation, so the same sequence number; the server had run it.
         np.testing.assert_array_equal(remote.act(_observation(0)), expected[0])
         for step in range(1, 4):
@@ -311,7 +324,7 @@ def test_curve_admits_only_the_clients_keys(tmp_path, mlp_checkpoint):
     expected = PolicyRunner(mlp_checkpoint, device="cpu").act(_observation())
     with running_server(runner, curve=keys) as server:
         robot = {"client_key": keys / "robot.key_secret", "server_key": keys / "server.key"}
-        with RemotePolicy(server.address, timeout_s=10, **robot) as remote:
+        with RemotePolicy(server.address, timeout_s=WAIT_S, **robot) as remote:
             np.testing.assert_array_equal(remote.act(_observation()), expected)
         visitor = {"client_key": keys / "visitor.key_secret", "server_key": keys / "server.key"}
         with pytest.raises(TimeoutError):
@@ -351,7 +364,7 @@ def test_remote_policy_takes_numpy_arrays_as_the_runner_does(server, mlp_checkpo
         np.array([700.0, 650.0, 0.0]), np.array([[760.0, 700.0, 0.0]]), np.array([[750.0, 750.0]]), np.zeros(0)
     )
     runner = PolicyRunner(mlp_checkpoint, device="cpu")
-    with RemotePolicy(server.address, timeout_s=10) as remote:
+    with RemotePolicy(server.address, timeout_s=WAIT_S) as remote:
         remote.reset()
         for observation in (as_arrays, as_observation, as_arrays):
             np.testing.assert_array_equal(remote.act(observation), runner.act(observation))
@@ -363,13 +376,13 @@ def _fake_server(replies: list[bytes], **layout) -> tuple[str, threading.Thread]
     address = f"tcp://127.0.0.1:{free_port()}"
     info = {"pose": "SE2", "entities": ["block"], "targets": ["goal"], "extras": [], "action_dim": 2, **layout}
     sock = zmq.Context.instance().socket(zmq.REP)
-    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.LINGER, WAIT_MS)  # it closes right after its last reply: deliver that first
     sock.bind(address)
 
     def run():
         try:
             for reply in [json.dumps({"ok": True, "info": info}).encode(), *replies]:
-                if not sock.poll(10_000):
+                if not sock.poll(WAIT_MS):
                     return
                 sock.recv()
                 sock.send(reply)
@@ -398,21 +411,21 @@ def _fake_server(replies: list[bytes], **layout) -> tuple[str, threading.Thread]
 )
 def test_remote_policy_checks_the_reply_against_info(reply, message):
     address, thread = _fake_server([reply])
-    with RemotePolicy(address, timeout_s=10) as remote:
+    with RemotePolicy(address, timeout_s=WAIT_S) as remote:
         with pytest.raises(RuntimeError, match=message) as caught:
             remote.act(_observation())
     assert len(str(caught.value)) <= MAX_ERROR_CHARS + 200
-    thread.join(10)
+    thread.join(WAIT_S)
 
 
 def test_remote_policy_refuses_to_send_a_request_over_the_limit():
     names = [f"entity{i}" for i in range(20_000)]
     address, thread = _fake_server([], pose="SE3", entities=names, targets=[])
     pose = [0.123456789012345, 0.223456789012345, 0.323456789012345, 1.0, 0.0, 0.0, 0.0]  # 3 MB in all
-    with RemotePolicy(address, timeout_s=10) as remote:
+    with RemotePolicy(address, timeout_s=WAIT_S) as remote:
         with pytest.raises(ValueError, match=f"request: .* bytes, over the server's limit of {MAX_REQUEST_BYTES}"):
             remote.act({"ee": pose, "entities": dict.fromkeys(names, pose)})
-    thread.join(10)
+    thread.join(WAIT_S)
 
 
 @pytest.mark.parametrize("info", [{}, {"pose": "SE4"}, [], "x" * 100_000])
@@ -425,10 +438,10 @@ def test_remote_policy_refuses_a_server_whose_info_is_not_a_layout(info):
     thread.start()
     try:
         with pytest.raises(RuntimeError, match="the info reply is not a pst server's layout") as caught:
-            RemotePolicy(address, timeout_s=10)
+            RemotePolicy(address, timeout_s=WAIT_S)
         assert len(str(caught.value)) < 300
     finally:
-        thread.join(10)
+        thread.join(WAIT_S)
         sock.close()
 
 
@@ -452,7 +465,7 @@ def test_the_longest_timeout_is_taken():
     address, thread = _fake_server([])
     with RemotePolicy(address, timeout_s=deploy.MAX_TIMEOUT_S) as remote:
         assert remote.info["action_dim"] == 2
-    thread.join(10)
+    thread.join(WAIT_S)
 
 
 # ---- numbers are numbers -----------------------------------------------------------------

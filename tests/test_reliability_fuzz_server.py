@@ -38,7 +38,7 @@ FAST = settings(
     max_examples=300, derandomize=True, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
 SLOW = settings(max_examples=3000, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-REPLY_MS = 20_000
+REPLY_MS = 60_000
 """How long a request may wait for its reply: generous, the machine may be loaded."""
 
 GOOD_OBSERVATION = {

@@ -686,11 +686,8 @@ class RemotePolicy:
         self.address = address
         self.timeout_s = float(timeout_s)
         self._curve = None
-        if client_key is not None:
-            self._curve = (
-                _load_key(Path(client_key), secret=True),
-                _load_key(Path(server_key), secret=False)[0],  # type: ignore[arg-type]
-            )
+        if client_key is not None and server_key is not None:
+            self._curve = (_load_key(Path(client_key), secret=True), _load_key(Path(server_key), secret=False)[0])
         self._zmq = zmq
         self._socket = None
         self._client = os.urandom(8).hex()
