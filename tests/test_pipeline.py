@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pst.data.dataset import Layout
 from pst.data.episode import Episode
-from pst.eval.report import EPISODE_KEYS
+from pst.eval.records import EPISODE_KEYS
 from pst.policies import MLPConfig
 from pst.run import job, provenance
 from pst.run.config import make_run_config
@@ -47,6 +47,7 @@ class ReachTask(Task):
         default_lam=15.0,
         space=SpaceTemplate(dim=2, frame="translation", action="absolute"),
         paper={"mlp": PaperRecipe(epochs=4, batch_size=16, seeds=2)},
+        margin=10.0,
     )
 
     def sample_initial_states(self, split, n, seed):
