@@ -10,6 +10,9 @@ AVX-512 BF16 or AMX), else fp32.
 from __future__ import annotations
 
 import contextlib
+import functools
+import os
+import platform
 from typing import Literal, get_args
 
 import torch
@@ -54,3 +57,38 @@ def autocast(device: torch.device, precision: Literal["fp32", "bf16"]) -> contex
     if precision == "fp32":
         return contextlib.nullcontext()
     return torch.autocast(device.type, dtype=torch.bfloat16)
+
+
+# The instruction sets that decide how fast a CPU trains, widest first: the same training is
+# about twice as slow with AVX2 alone as with AVX-512, and bf16 autocast pays only with AMX or
+# AVX-512 BF16 (`bf16_native`).
+_ISA_FLAGS = (("amx_bf16", "AMX-BF16"), ("avx512_bf16", "AVX-512-BF16"), ("avx512f", "AVX-512"), ("avx2", "AVX2"))
+
+
+@functools.cache
+def cpu_info() -> dict[str, str | int | list[str]]:
+    """The CPU a run or a timing came from: `model` (its name), `isa` (the widest of AMX-BF16,
+    AVX-512-BF16, AVX-512, AVX2, or `none`), `flags` (which of those it has), `cores` (logical
+    CPUs this process may use) and `torch_capability` (the kernels torch dispatches to).
+
+    Read from /proc/cpuinfo on Linux; elsewhere the model is `platform.processor()` and the
+    flags are unknown (an empty list, `isa` `unknown`)."""
+    fields: dict[str, str] = {}
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                key, _, value = line.partition(":")
+                fields.setdefault(key.strip(), value.strip())  # the first CPU's
+    except OSError:
+        pass
+    model = fields.get("model name") or platform.processor() or "unknown"
+    flags = set(fields["flags"].split()) if "flags" in fields else None
+    have = [name for flag, name in _ISA_FLAGS if flags is not None and flag in flags]
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    return {
+        "model": model,
+        "isa": have[0] if have else ("none" if flags is not None else "unknown"),
+        "flags": have,
+        "cores": cores,
+        "torch_capability": torch.backends.cpu.get_cpu_capability(),
+    }
