@@ -27,7 +27,7 @@ import numpy as np
 def train_and_log(args: argparse.Namespace) -> None:
     import torch
     from pst.eval.sets import make_validation_sets
-    from pst.run.job import evaluate_checkpoint
+    from pst.run.schedule import evaluate_checkpoint
     from pst.tasks import get_task
     from pst.train import TrainConfig, paper_config, train
 

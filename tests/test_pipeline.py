@@ -237,8 +237,8 @@ def test_run_writes_results_report_and_figures(tmp_path):
     assert on_disk == json.loads(json.dumps(results))
     for key in ("command", "config", "seeds", "versions", "eval_sets", "summary", "timings", "episodes", "figures"):
         assert key in on_disk
-    assert set(on_disk["versions"]) >= {"pst", "torch", "numpy", "python"}
-    assert set(on_disk["timings"]) == {"collect", "train", "evaluate", "report"}
+    assert set(on_disk["versions"]) >= {"pst", "torch", "numpy", "python", "cpu", "git"}
+    assert set(on_disk["timings"]) == {"collect", "train_and_evaluate", "report"}
     assert on_disk["eval_sets"]["seed"] == cfg.eval_seed
     episodes = on_disk["episodes"]
     n_starts = cfg.eval_id + cfg.eval_ood
@@ -271,7 +271,7 @@ def test_rerun_resumes_and_skips_finished_work(tmp_path, monkeypatch):
         raise AssertionError("called on a finished run")
 
     monkeypatch.setattr("pst.train.train", fail)
-    monkeypatch.setattr(job, "evaluate_checkpoint", fail)
+    monkeypatch.setattr("pst.run.schedule.evaluate_checkpoint", fail)
     again = run(cfg, out, task=ReachTask(), log=lambda *_: None)
     assert again["episodes"] == first["episodes"]
     monkeypatch.undo()
@@ -342,10 +342,12 @@ def test_diffusion_policy_runs_through_the_same_pipeline(tmp_path):
 
 
 def test_parallel_trainings_equal_sequential_ones(tmp_path):
+    """Trainings, and the evaluations that follow each in its worker, give what the same jobs
+    give one after another in this process."""
     import torch
 
     base = TrainConfig(policy=MLPConfig(hidden_layers=2, hidden_dim=16), epochs=3, batch_size=16, checkpoint_every=1)
-    losses = {}
+    losses, episodes = {}, {}
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # what each worker process uses on a 2-core machine
     try:
@@ -368,6 +370,7 @@ def test_parallel_trainings_equal_sequential_ones(tmp_path):
             out = tmp_path / f"run-{workers}"
             results = run(cfg, out, task=ReachTask(), log=lambda *_: None)
             assert len(results["episodes"]) == 4 * 7
+            episodes[workers] = results["episodes"]
             losses[workers] = {
                 p.parent.parent.name + p.parent.name: json.loads(p.read_text())["losses"]
                 for p in sorted(out.glob("train/*/*/run.json"))
@@ -375,6 +378,7 @@ def test_parallel_trainings_equal_sequential_ones(tmp_path):
     finally:
         torch.set_num_threads(threads)
     assert len(losses[2]) == 4 and losses[1] == losses[2]
+    assert episodes[1] == episodes[2]
     # The comparison can fail: the seeds do give different trainings.
     assert losses[2]["Pseed0"] != losses[2]["Pseed1"]
 

@@ -84,3 +84,15 @@ def test_sampler_and_steps_can_be_overridden_at_load(tmp_path: Path):
     assert type(Agent.from_checkpoint(res.checkpoint, device="cpu").policy.sampler).__name__ == "DDPMScheduler"
     with pytest.raises(ValueError, match="sampler"):
         Agent.from_checkpoint(res.checkpoint, device="cpu", sampler="euler")
+
+
+def test_cpu_info_names_the_widest_isa_it_found():
+    from pst.device import cpu_info, cpu_summary
+
+    info = cpu_info()
+    order = ["AMX-BF16", "AVX-512-BF16", "AVX-512", "AVX2"]
+    assert set(info["flags"]) <= set(order) and info["cores"] >= 1
+    # The widest flag present is the ISA; none present is `none` (or `unknown` without /proc/cpuinfo).
+    assert info["isa"] == (min(info["flags"], key=order.index) if info["flags"] else info["isa"])
+    assert info["isa"] in [*order, "none", "unknown"]
+    assert cpu_summary() == f"{info['model']}, {info['isa']}, {info['cores']} cores"

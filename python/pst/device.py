@@ -92,3 +92,9 @@ def cpu_info() -> dict[str, str | int | list[str]]:
         "cores": cores,
         "torch_capability": torch.backends.cpu.get_cpu_capability(),
     }
+
+
+def cpu_summary() -> str:
+    """`cpu_info` in one line, as runs record it beside their timings: `AMD EPYC, AVX2, 2 cores`."""
+    info = cpu_info()
+    return f"{info['model']}, {info['isa']}, {info['cores']} cores"

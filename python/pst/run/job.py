@@ -25,13 +25,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pst.eval.report import episode_records, reward_digits, summary, write_report
-from pst.eval.rollout import rollout
-from pst.eval.sets import EvalSets, load_or_make_eval_sets
+from pst.eval.report import reward_digits, summary, write_report
+from pst.eval.sets import load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
 from pst.run.config import RunConfig, resolve_auto
 from pst.run.provenance import versions
-from pst.run.schedule import TrainJob, train_all
+from pst.run.schedule import EvalJob, TrainJob, train_all
 from pst.tasks.base import Task
 from pst.transforms.locality import AUTO_LAM
 
@@ -120,19 +119,6 @@ def _check_resumable(run_dir: Path, cfg: RunConfig) -> None:
         write_json_atomic(run_dir / "run_config.json", json.loads(json.dumps(cfg.to_dict())))
 
 
-def evaluate_checkpoint(checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int, progress: bool = True):
-    """Roll out the agent of `checkpoint` on the whole evaluation set at once; `seed` drives
-    any sampling noise of the policy. Returns a `RolloutResult`."""
-    from pst.train import Agent
-
-    agent = Agent.from_checkpoint(checkpoint, device=device, seed=seed)
-    env = task.make_batch_env(sets.inits)
-    try:
-        return rollout(agent, env, task.spec.horizon, progress=progress)
-    finally:
-        env.close()
-
-
 def run(
     cfg: RunConfig,
     out: str | Path,
@@ -152,8 +138,6 @@ def run(
     a dataset of a task pst does not simulate (`RecordedTask`) trains and stops there: its
     results.json lists the checkpoints and says why nothing was evaluated.
     """
-    from tqdm.auto import tqdm
-
     from pst.device import resolve_device
     from pst.tasks import get_task
     from pst.tasks.recorded import RecordedTask, dataset_task
@@ -196,6 +180,11 @@ def run(
             seed,
             task.problem_space(kind, lam, cfg.train.policy.history, cfg.train.policy.chunk),
             train_dir(tag, seed),
+            # Scored where it trained, right after (`pst.run.schedule`); the seed of its sampling
+            # noise differs per training seed.
+            EvalJob(task, sets, ood_distance, cfg.eval_seed + seed, cfg.policy, eval_path(tag, seed))
+            if simulated
+            else None,
         )
         for kind, lam, seed, tag in todo
     ]
@@ -203,23 +192,9 @@ def run(
     checkpoints = train_all(
         cfg.train, episodes, trainings, device=cfg.device, workers=workers, log=log, progress=progress
     )
-    timings["train"] = time.perf_counter() - t0
+    timings["train_and_evaluate"] = time.perf_counter() - t0
     if not simulated:
         return _trained_only(cfg, run_dir, task, checkpoints, lam_choice, command, timings, log)
-
-    t0 = time.perf_counter()
-    for space_kind, lam, seed, tag in tqdm(
-        todo, desc="evaluate", unit="policy", dynamic_ncols=True, disable=not progress
-    ):
-        result = evaluate_checkpoint(
-            checkpoints[(tag, seed)], task, sets, cfg.device, seed=cfg.eval_seed + seed, progress=progress
-        )
-        records = episode_records(result, sets, ood_distance, space=space_kind, lam=lam, policy=cfg.policy, seed=seed)
-        write_json_atomic(
-            eval_path(tag, seed),
-            {"space": space_kind, "lam": lam, "seed": seed, "rollout_s": result.seconds, "episodes": records},
-        )
-    timings["evaluate"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     records = [r for _, _, seed, tag in jobs for r in json.loads(eval_path(tag, seed).read_text())["episodes"]]

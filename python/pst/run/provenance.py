@@ -1,5 +1,5 @@
-"""What a run records about the code that made it: package versions, the platform and pst's
-git commit."""
+"""What a run records about the code and the machine that made it: package versions, the
+platform, the CPU (its timings mean nothing without it) and pst's git commit."""
 
 from __future__ import annotations
 
@@ -9,11 +9,12 @@ from pathlib import Path
 
 
 def versions() -> dict[str, str]:
-    """Versions of pst, torch, numpy and Python, the platform and pst's git commit, as recorded
-    in results.json."""
+    """Versions of pst, torch, numpy and Python, the platform, the CPU (`pst.device.cpu_summary`)
+    and pst's git commit, as recorded in results.json (and report.md's Versions line)."""
+    from pst.device import cpu_summary
     from pst.train.checkpoint import versions as train_versions
 
-    return {**train_versions(), "platform": platform.platform(), "git": git_commit()}
+    return {**train_versions(), "platform": platform.platform(), "cpu": cpu_summary(), "git": git_commit()}
 
 
 def git_commit() -> str:

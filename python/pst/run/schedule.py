@@ -1,5 +1,8 @@
 """The trainings of a run: one after another in this process, or several at once on the process
-pool (`pst.run.pool`), with one progress bar over all of them."""
+pool (`pst.run.pool`), with one progress bar over all of them. A training may carry its
+evaluation (`EvalJob`), which then runs where the training ran, right after it: on a pool the
+first policies are scored while the last ones still train, instead of every core but one
+idling through the last round of trainings and the evaluations waiting for the slowest."""
 
 from __future__ import annotations
 
@@ -10,20 +13,96 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
+from pst.fileio import write_json_atomic
+
 if TYPE_CHECKING:
     from pst.data.episode import Episode
+    from pst.eval.rollout import RolloutResult
+    from pst.eval.sets import EvalSets
+    from pst.tasks.base import Task
     from pst.train.config import TrainConfig
     from pst.transforms.problem_space import ProblemSpace
 
 
 @dataclass(frozen=True)
+class EvalJob:
+    """The evaluation of one trained policy on the run's fixed starts.
+
+    Attributes:
+        task: the simulated task the policy is rolled out in.
+        sets: the run's evaluation starts.
+        ood_distance: `(n_id + n_ood,)` each start's distance from the ID manifold.
+        seed: seeds the policy's sampling noise.
+        policy: the policy class, as the episode records name it.
+        out: where the per-episode records go (`eval/<tag>-seed<k>.json`).
+    """
+
+    task: Task
+    sets: EvalSets
+    ood_distance: np.ndarray
+    seed: int
+    policy: str
+    out: Path
+
+
+@dataclass(frozen=True)
 class TrainJob:
-    """One training of the run: its directory tag, seed, problem space and run directory."""
+    """One training of the run: its directory tag, seed, problem space (with its λ) and run
+    directory, and the evaluation that follows it (None: none)."""
 
     tag: str
     seed: int
     space: ProblemSpace
     out_dir: Path
+    evaluate: EvalJob | None = None
+
+
+def evaluate_checkpoint(
+    checkpoint: Path, task: Task, sets: EvalSets, device: str, seed: int, progress: bool = True
+) -> RolloutResult:
+    """Roll out the agent of `checkpoint` on the whole evaluation set at once; `seed` drives
+    any sampling noise of the policy."""
+    from pst.eval.rollout import rollout
+    from pst.train import Agent
+
+    agent = Agent.from_checkpoint(checkpoint, device=device, seed=seed)
+    env = task.make_batch_env(sets.inits)
+    try:
+        return rollout(agent, env, task.spec.horizon, progress=progress)
+    finally:
+        env.close()
+
+
+def _train_and_evaluate(
+    train_cfg: TrainConfig, episodes: list[Episode], job: TrainJob, device: str, progress: bool, on_epoch_end=None
+) -> Path:
+    """Train (or resume) `job`, then run its evaluation if it has one; its final checkpoint."""
+    from pst.eval.report import episode_records
+    from pst.train import train
+
+    checkpoint = train(
+        train_cfg,
+        episodes,
+        job.space,
+        job.out_dir,
+        seed=job.seed,
+        device=device,
+        progress=progress,
+        on_epoch_end=on_epoch_end,
+    ).checkpoint
+    ev = job.evaluate
+    if ev is not None:
+        result = evaluate_checkpoint(checkpoint, ev.task, ev.sets, device, seed=ev.seed, progress=progress)
+        kind, lam = job.space.kind, job.space.lam
+        records = episode_records(
+            result, ev.sets, ev.ood_distance, space=kind, lam=lam, policy=ev.policy, seed=job.seed
+        )
+        write_json_atomic(
+            ev.out, {"space": kind, "lam": lam, "seed": job.seed, "rollout_s": result.seconds, "episodes": records}
+        )
+    return checkpoint
 
 
 def worker_threads(workers: int) -> int:
@@ -33,14 +112,11 @@ def worker_threads(workers: int) -> int:
 
 def _train_in_worker(train_cfg: TrainConfig, episodes: list[Episode], job: TrainJob, device: str) -> Path:
     from pst.run.pool import send
-    from pst.train import train
 
     def report(done: int, loss: float) -> None:
         send((job.tag, job.seed, done))
 
-    return train(
-        train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=False, on_epoch_end=report
-    ).checkpoint
+    return _train_and_evaluate(train_cfg, episodes, job, device, progress=False, on_epoch_end=report)
 
 
 def _finished(out_dir: Path) -> bool:
@@ -63,7 +139,8 @@ def train_all(
     log: Callable[[str], object] = print,
     progress: bool = True,
 ) -> dict[tuple[str, int], Path]:
-    """Run (or resume) every training; `(tag, seed)` to its final checkpoint.
+    """Run (or resume) every training, each followed by its evaluation if it has one;
+    `(tag, seed)` to its final checkpoint.
 
     With `workers` > 1, that many trainings run at once, each in a process of its own with
     `worker_threads(workers)` torch threads, and one bar counts the epochs of all of them
@@ -74,15 +151,13 @@ def train_all(
     from tqdm.auto import tqdm
 
     from pst.run.pool import ProcessPool
-    from pst.train import train
 
     checkpoints: dict[tuple[str, int], Path] = {}
     if workers <= 1 or len(jobs) <= 1:
         for job in tqdm(jobs, desc="train", unit="policy", dynamic_ncols=True, disable=not progress):
             log(f"train: {train_cfg.policy.type} in {job.tag}, seed {job.seed}")
             # An interrupted training resumes from its last checkpoint; a finished one returns at once.
-            result = train(train_cfg, episodes, job.space, job.out_dir, seed=job.seed, device=device, progress=progress)
-            checkpoints[(job.tag, job.seed)] = result.checkpoint
+            checkpoints[(job.tag, job.seed)] = _train_and_evaluate(train_cfg, episodes, job, device, progress)
         return checkpoints
 
     threads = worker_threads(workers)

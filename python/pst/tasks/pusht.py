@@ -92,10 +92,13 @@ class RustPushTTask(Task):
             "diffusion": PaperRecipe(epochs=5010, batch_size=256, seeds=5, policy={"chunk": 16, "attn_dropout": 0.01}),
         },
         quick={
-            # 200 demonstrations are 11.4 k samples: 90 epochs are 4050 optimiser steps, ~70 s per
-            # training on 2 cores; the whole job took 11 min 16 s. P needs them most: its ID reward
-            # went from -53 to -44 px (3 seeds) against 60 epochs, while T1's and T2's had levelled off.
-            "mlp": QuickProfile(epochs=90, batch_size=256, seeds=3),
+            # 200 demonstrations are 11.4 k samples: 90 epochs are 4050 optimiser steps. P needs them
+            # most: its ID reward went from -53 to -44 px (3 seeds) against 60 epochs, while T1's and
+            # T2's had levelled off. Two trainings at once, one torch thread each: a step of this
+            # MLP gains almost nothing from a second thread (38.8 ms of CPU a step with one, 1.65-1.8 s
+            # an epoch of wall with two, on an AVX2 EPYC), and a two-thread step stalls whenever
+            # anything else takes a core (docs/BENCHMARKS.md, "Time to a trained policy").
+            "mlp": QuickProfile(epochs=90, batch_size=256, seeds=3, workers=2),
         },
     )
 

@@ -31,7 +31,7 @@ from tqdm.auto import tqdm
 
 from pst.data.episode import Episode
 from pst.data.windows import WindowDataset, make_dataset
-from pst.device import autocast, resolve_device, resolve_precision
+from pst.device import autocast, cpu_summary, resolve_device, resolve_precision
 from pst.fileio import write_json_atomic
 from pst.policies import Normalizer, make_policy
 from pst.train.checkpoint import CHECKPOINT_FORMAT, PREVIOUS_NAME, load_resumable, save_checkpoint, versions
@@ -211,6 +211,8 @@ def _train(
         **identity,
         "versions": versions(),
         "device": str(dev),
+        # The CPU the timings below come from (it feeds a GPU too).
+        "cpu": cpu_summary(),
         "precision": precision,
         "dims": {"d_in": d_in, "d_out": d_out},
         "feature_names": list(data.feature_names),

@@ -1,0 +1,192 @@
+"""Time to a trained policy on this CPU, in one run: the machine's matrix-multiply rate, each
+default profile's training step against it, and the main job's nine PushT trainings scheduled
+the old way (one training at a time, every core's threads in it) and the new default (one
+training per core, one thread each, `QuickProfile.workers`), on an idle machine and beside a
+second job of the same kind.
+
+- **Matrix products**: torch's GFLOP/s for fp32 (and bf16 where the CPU computes it natively) at
+  the MLP's layer shape (256 x 512 @ 512 x 512) and a large one, with one thread and with all.
+- **Training steps**: FLOPs per step of the default MLP (5 x 512, batch 256) and DP (4 x 64
+  transformer, batch 128) counted by torch's `FlopCounterMode`; CPU ms per step with one thread;
+  their share of the one-thread matrix-product rate (how far from the machine's limit a step is).
+- **The main job's trainings**: `pst.run.schedule.train_all` on PushT's 200 expert
+  demonstrations, P / T1 / T2 x 3 seeds, `--epochs` epochs each (the profile's 90 would take the
+  whole job's time; the per-epoch cost is the same), wall time old vs new and the projection to
+  the profile's epochs; then both again while a second process runs the new default's trainings
+  (what a second main job, or a test run, does to the first). The ratio busy / idle is what a
+  shared machine costs each schedule.
+
+Run: `python benches/bench_time_to_quality.py [--epochs 2] [--steps 30]` (about 3 minutes on 2
+idle cores). The CPU's model and ISA head the output: a time means nothing without them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+from pst.device import bf16_native, cpu_info
+from pst.run.config import make_run_config
+from pst.run.schedule import TrainJob, train_all
+from pst.tasks import get_task
+from pst.transforms.locality import choose_lam, episode_distances
+
+
+def gemm_rate(m: int, k: int, n: int, dtype: torch.dtype, threads: int, seconds: float = 0.5) -> float:
+    """GFLOP/s of `(m, k) @ (k, n)` in `dtype` with `threads` torch threads (wall time)."""
+    torch.set_num_threads(threads)
+    a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
+    for _ in range(3):
+        a @ b
+    reps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        a @ b
+        reps += 1
+    return 2 * m * k * n * reps / (time.perf_counter() - t0) / 1e9
+
+
+def step_cost(policy_type: str, steps: int) -> tuple[float, float]:
+    """FLOPs of one training step of the default profile of `policy_type` on PushT, and its CPU
+    seconds with one thread (median over `steps`; forward, backward, optimiser step)."""
+    from pst.policies import make_policy
+    from torch.utils.flop_counter import FlopCounterMode
+
+    torch.set_num_threads(1)
+    task = get_task("rust-pusht")
+    cfg = make_run_config("rust-pusht", policy_type, device="cpu").train
+    space = task.problem_space("T1", None, cfg.policy.history, cfg.policy.chunk)
+    torch.manual_seed(0)
+    policy = make_policy(cfg.policy, space.input_dim, space.action_dim).train()
+    opt = policy.make_optimizer()
+    x = torch.randn(cfg.batch_size, space.input_dim)
+    y = torch.randn(cfg.batch_size, space.chunk, space.action_dim)
+
+    def step() -> None:
+        loss, _ = policy({"x": x, "y": y})
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    counter = FlopCounterMode(display=False)
+    with counter:
+        step()
+    times = []
+    for _ in range(steps):
+        t0 = time.process_time()
+        step()
+        times.append(time.process_time() - t0)
+    return counter.get_total_flops(), sorted(times)[len(times) // 2]
+
+
+def main_job_trainings(epochs: int, workers: int, data_dir: Path, out: Path) -> float:
+    """Wall seconds of the main job's nine trainings (`epochs` each) on `workers` processes."""
+    cfg = make_run_config("rust-pusht", "mlp", device="cpu", epochs=epochs, data_dir=str(data_dir))
+    task = get_task("rust-pusht")
+    path = data_dir / "rust-pusht-200-0.mcap"
+    episodes = task.load_demos(200, 0, path) if path.exists() else task.record_demos(200, 0, path)
+    lam = choose_lam(episode_distances(episodes, task.layout.entities, task.layout.targets)).lam
+    pol = cfg.train.policy
+    jobs = [
+        TrainJob(
+            space,
+            seed,
+            task.problem_space(space, lam if space == "T2" else None, pol.history, pol.chunk),
+            out / f"{space}-{seed}",
+        )
+        for space in ("P", "T1", "T2")
+        for seed in cfg.seeds
+    ]
+    t0 = time.perf_counter()
+    if workers == 1:
+        torch.set_num_threads(os.cpu_count() or 1)
+    train_all(cfg.train, episodes, jobs, device="cpu", workers=workers, log=lambda *_: None, progress=False)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--epochs", type=int, default=2, help="epochs per training timed (default: %(default)s)")
+    ap.add_argument("--steps", type=int, default=30, help="training steps timed per policy (default: %(default)s)")
+    ap.add_argument("--load", type=Path, help=argparse.SUPPRESS)  # the second job: train until killed
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        data = Path(tmp) / "data"
+        data.mkdir()
+        if args.load:
+            for i in range(10**6):
+                main_job_trainings(
+                    args.epochs, make_run_config("rust-pusht", "mlp").workers, args.load, Path(tmp) / str(i)
+                )
+        run(args, data, Path(tmp))
+
+
+def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
+    cpu = cpu_info()
+    cores = int(cpu["cores"])
+    print(
+        f"CPU: {cpu['model']}, ISA {cpu['isa']} (flags {', '.join(cpu['flags']) or 'none'}), {cores} cores; torch {torch.__version__} ({cpu['torch_capability']} kernels)"
+    )
+
+    print("\nMatrix products (GFLOP/s, wall):")
+    one_thread_rate = {}
+    dtypes = [("fp32", torch.float32)] + ([("bf16", torch.bfloat16)] if bf16_native(torch.device("cpu")) else [])
+    for name, dtype in dtypes:
+        for shape in ((256, 512, 512), (1024, 1024, 1024)):
+            r1, rn = gemm_rate(*shape, dtype, 1), gemm_rate(*shape, dtype, cores)
+            one_thread_rate[(name, shape)] = r1
+            print(
+                f"  {name} {shape[0]}x{shape[1]} @ {shape[1]}x{shape[2]}: 1 thread {r1:7.1f}, {cores} threads {rn:7.1f} ({rn / r1:.2f}x)"
+            )
+    if len(dtypes) == 1:
+        print("  bf16: not native on this CPU (no AVX-512 BF16 / AMX): the profiles train in fp32")
+
+    print("\nTraining steps of the default profiles (PushT, 1 thread, CPU time):")
+    peak = one_thread_rate[("fp32", (256, 512, 512))]
+    for policy_type in ("mlp", "diffusion"):
+        flops, cpu_s = step_cost(policy_type, args.steps)
+        print(
+            f"  {policy_type:9s} {flops / 1e9:5.2f} GFLOP/step, {1e3 * cpu_s:6.1f} ms/step = {flops / cpu_s / 1e9:5.1f} GFLOP/s, "
+            f"{100 * flops / cpu_s / 1e9 / peak:3.0f}% of the 1-thread fp32 rate at the MLP's layer shape"
+        )
+
+    new_workers = make_run_config("rust-pusht", "mlp").workers
+    epochs = make_run_config("rust-pusht", "mlp").train.epochs
+    print(
+        f"\nThe main job's 9 MLP trainings, {args.epochs} epochs each (wall s; projection to the profile's {epochs}):"
+    )
+    schedules = {"old: 1 at a time x all threads": 1, f"new: {new_workers} at once x 1 thread": new_workers}
+    idle = {name: main_job_trainings(args.epochs, w, data, tmp / f"idle-{w}") for name, w in schedules.items()}
+    for name, wall in idle.items():
+        print(f"  idle   {name:34s} {wall:7.1f} s  -> {wall * epochs / args.epochs / 60:5.1f} min of training")
+    old, new = idle.values()
+    print(f"  ratio old / new (idle): {old / new:.2f}x")
+    # A second job of the new default's kind beside each schedule in turn.
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    busy = {}
+    for name, w in schedules.items():
+        # Its own process group, so that its pool's workers die with it.
+        other = subprocess.Popen(
+            [sys.executable, __file__, "--epochs", str(args.epochs), "--load", str(data)],
+            env=env,
+            start_new_session=True,
+        )
+        try:
+            time.sleep(5)  # its workers started and training
+            busy[name] = main_job_trainings(args.epochs, w, data, tmp / f"busy-{w}")
+        finally:
+            os.killpg(other.pid, signal.SIGKILL)
+            other.wait()
+        print(f"  busy   {name:34s} {busy[name]:7.1f} s  = {busy[name] / idle[name]:.2f}x its idle time")
+    print(f"  epochs timed: {args.epochs}; steps/epoch {math.ceil(11408 / 256)}")
+
+
+if __name__ == "__main__":
+    main()
