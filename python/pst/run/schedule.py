@@ -79,7 +79,7 @@ def _train_and_evaluate(
     train_cfg: TrainConfig, episodes: list[Episode], job: TrainJob, device: str, progress: bool, on_epoch_end=None
 ) -> Path:
     """Train (or resume) `job`, then run its evaluation if it has one; its final checkpoint."""
-    from pst.eval.report import episode_records
+    from pst.eval.records import episode_records
     from pst.train import train
 
     checkpoint = train(
