@@ -33,6 +33,8 @@ import time
 from pathlib import Path
 
 import torch
+
+os.environ.setdefault("TQDM_DISABLE", "1")  # the demonstrations' collection bar
 from pst.device import bf16_native, cpu_info
 from pst.run.config import make_run_config
 from pst.run.schedule import TrainJob, train_all
@@ -41,16 +43,19 @@ from pst.transforms.locality import choose_lam, episode_distances
 
 
 def gemm_rate(m: int, k: int, n: int, dtype: torch.dtype, threads: int, seconds: float = 0.5) -> float:
-    """GFLOP/s of `(m, k) @ (k, n)` in `dtype` with `threads` torch threads (wall time)."""
+    """GFLOP/s of `(m, k) @ (k, n)` in `dtype` with `threads` torch threads: per second of this
+    process's CPU time with one thread (what a core does, whatever else runs), of wall time with
+    several (what they do together)."""
     torch.set_num_threads(threads)
+    clock = time.process_time if threads == 1 else time.perf_counter
     a, b = torch.randn(m, k, dtype=dtype), torch.randn(k, n, dtype=dtype)
     for _ in range(3):
         a @ b
-    reps, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
+    reps, t0 = 0, clock()
+    while clock() - t0 < seconds:
         a @ b
         reps += 1
-    return 2 * m * k * n * reps / (time.perf_counter() - t0) / 1e9
+    return 2 * m * k * n * reps / (clock() - t0) / 1e9
 
 
 def step_cost(policy_type: str, steps: int) -> tuple[float, float]:
@@ -135,7 +140,7 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
         f"CPU: {cpu['model']}, ISA {cpu['isa']} (flags {', '.join(cpu['flags']) or 'none'}), {cores} cores; torch {torch.__version__} ({cpu['torch_capability']} kernels)"
     )
 
-    print("\nMatrix products (GFLOP/s, wall):")
+    print("\nMatrix products (GFLOP/s; 1 thread: per CPU second, all threads: per wall second):")
     one_thread_rate = {}
     dtypes = [("fp32", torch.float32)] + ([("bf16", torch.bfloat16)] if bf16_native(torch.device("cpu")) else [])
     for name, dtype in dtypes:
