@@ -19,12 +19,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pst.data.dataset import _POINT_FIELDS, _POSE_FIELDS
+from pst.data.dataset import _POINT_FIELDS, _POSE_FIELDS, Pose
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
 
 
-def _pose_group(space: ProblemSpace) -> str:
+def _pose_group(space: ProblemSpace) -> Pose:
     return "SE2" if space.dim == 2 else "SE3"
 
 

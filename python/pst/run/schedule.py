@@ -76,7 +76,12 @@ def evaluate_checkpoint(
 
 
 def _train_and_evaluate(
-    train_cfg: TrainConfig, episodes: list[Episode], job: TrainJob, device: str, progress: bool, on_epoch_end=None
+    train_cfg: TrainConfig,
+    episodes: list[Episode],
+    job: TrainJob,
+    device: str,
+    progress: bool,
+    on_epoch_end: Callable[[int, float], None] | None = None,
 ) -> Path:
     """Train (or resume) `job`, then run its evaluation if it has one; its final checkpoint."""
     from pst.eval.records import episode_records
