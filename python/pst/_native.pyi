@@ -25,6 +25,15 @@ def se3_points_from_frame(frame: ArrayLike, points: ArrayLike) -> NDArray[np.flo
 def se3_vectors_to_frame(frame: ArrayLike, vectors: ArrayLike) -> NDArray[np.float64]: ...
 def se3_vectors_from_frame(frame: ArrayLike, vectors: ArrayLike) -> NDArray[np.float64]: ...
 def project_to_ball(points: ArrayLike, lam: float) -> NDArray[np.float64]: ...
+def cloud_to_space(
+    cloud: ArrayLike,
+    frame: ArrayLike | None = None,
+    lam: float | None = None,
+    mode: str = "project",
+    dim: int = 2,
+) -> NDArray[np.float64]:
+    """Clouds `(B, N, C)` (coordinates, class channels, mask) in the frame `(B, 3|7)`, then
+    projected onto or cropped to the `lam`-ball; empty slots (mask 0) come out all zeros."""
 
 # PushT (crates/pst-pusht-sim). Arrays are C-contiguous float64; px, rad, y downwards.
 # The task's constants, defined once in the crate (geometry, sampler, batch).
@@ -41,6 +50,10 @@ PUSHT_OOD_RADII: tuple[float, float]
 PUSHT_START_GAP: float  # least gap between a sampled T and the agent's start disc
 PUSHT_OBS_DIM: int
 PUSHT_MAX_ENVS: int  # the most envs one PushTBatch holds
+PUSHT_CLOUD_CHANNELS: int  # values per slot of a sensor cloud: x, y, class, mask
+PUSHT_CLASS_T: float  # the class channel of the T's points
+PUSHT_CLASS_GOAL: float  # the class channel of the goal outline's points
+PUSHT_GOAL_RADIUS: float  # the goal outline's radius, px
 
 @final
 class PushTBatch:
@@ -66,6 +79,20 @@ class PushTExpert:
 
 def pusht_sample_poses(split: str, n: int, seed: int) -> NDArray[np.float64]:
     """`(n, 3)` keypoint poses of split `"id"` or `"ood"`."""
+
+def pusht_row_seeds(rows: NDArray[np.float64], seed: int) -> NDArray[np.uint64]:
+    """`(B,)` seeds: `seed` mixed with the bits of each row of `rows (B, M)`."""
+
+def pusht_sensor_clouds(
+    blocks: NDArray[np.float64],
+    targets: NDArray[np.float64],
+    seeds: NDArray[np.uint64],
+    n_points: int,
+    goal_fraction: float,
+    noise: float,
+    dropout: float,
+) -> NDArray[np.float64]:
+    """`(B, n_points, 4)` top-down sensor clouds (x, y, class, mask) of the T and the goal outline."""
 
 # Datasets (crates/pst-dataset): the MCAP bytes of a pst dataset, read and written in Rust.
 # pst.data.dataset is the interface; these are its conversions.

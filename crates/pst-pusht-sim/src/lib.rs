@@ -5,7 +5,8 @@
 //! - [`world`]: one world (quasi-static pushing, exact state setting);
 //! - [`batch`]: [`PushTBatch`], N worlds stepped together into caller buffers;
 //! - [`sampler`]: ID/OOD initial poses on the paper's tori;
-//! - [`expert`]: the scripted pusher.
+//! - [`expert`]: the scripted pusher;
+//! - [`sensor`]: a top-down depth sensor's point cloud of the T and the goal's outline.
 
 pub mod batch;
 pub mod error;
@@ -13,6 +14,7 @@ pub mod expert;
 pub mod geometry;
 pub mod rng;
 pub mod sampler;
+pub mod sensor;
 pub mod world;
 
 pub use batch::{ActionMode, PushTBatch, MAX_ENVS, OBS_DIM};

@@ -235,6 +235,70 @@ fn pusht_sample_poses<'py>(
     Ok(poses)
 }
 
+/// A seed per row of `rows` `(B, M)`: `seed` mixed with the bits of every value of the row
+/// (`pst_pusht_sim::sensor::row_seeds`). Returns `(B,)` uint64.
+#[pyfunction]
+fn pusht_row_seeds<'py>(
+    py: Python<'py>,
+    rows: PyReadonlyArray2<'py, f64>,
+    seed: u64,
+) -> PyResult<Bound<'py, numpy::PyArray1<u64>>> {
+    let shape = rows.shape().to_vec();
+    if shape[1] == 0 {
+        return Err(PyValueError::new_err(
+            "rows: expected shape (B, M >= 1), got M = 0",
+        ));
+    }
+    let data = contiguous("rows", rows.is_c_contiguous(), rows.as_slice())?;
+    let seeds = py.detach(|| sim::sensor::row_seeds(data, shape[1], seed));
+    Ok(seeds.into_pyarray(py))
+}
+
+/// The top-down sensor's clouds `(B, n_points, 4)` = `x, y, class, mask` of the T at the keypoint
+/// poses `blocks` `(B, 3)` and the goal outline around `targets` `(B, 2)`, one cloud per seed of
+/// `seeds` `(B,)` uint64 (`pst_pusht_sim::sensor`).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn pusht_sensor_clouds<'py>(
+    py: Python<'py>,
+    blocks: PyReadonlyArray2<'py, f64>,
+    targets: PyReadonlyArray2<'py, f64>,
+    seeds: PyReadonlyArray1<'py, u64>,
+    n_points: usize,
+    goal_fraction: f64,
+    noise: f64,
+    dropout: f64,
+) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
+    let sensor = sim::sensor::Sensor {
+        n_points,
+        goal_fraction,
+        noise,
+        dropout,
+    };
+    sensor.check().map_err(refused)?;
+    let rows = seeds.len();
+    for (name, array, d) in [("blocks", &blocks, 3), ("targets", &targets, 2)] {
+        if array.shape() != [rows, d] {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected shape (B={rows}, {d}) (one row per seed), got {:?}",
+                array.shape()
+            )));
+        }
+    }
+    let b = contiguous("blocks", blocks.is_c_contiguous(), blocks.as_slice())?;
+    let t = contiguous("targets", targets.is_c_contiguous(), targets.as_slice())?;
+    let s = seeds
+        .as_slice()
+        .map_err(|_| PyValueError::new_err("seeds: expected a contiguous uint64 array"))?;
+    let shape = [rows, n_points, sim::sensor::CLOUD_CHANNELS];
+    // SAFETY: `sensor_clouds` writes every value when it succeeds; on failure the array is dropped.
+    let clouds = unsafe { empty_array::<f64>(py, &shape, "n_points", "the clouds")? };
+    let mut out = clouds.readwrite();
+    let out = contiguous("clouds", out.is_c_contiguous(), out.as_slice_mut())?;
+    gate(py, || sim::sensor::sensor_clouds(&sensor, b, t, s, out))?;
+    Ok(clouds)
+}
+
 /// The task's fixed numbers, as module constants `PUSHT_*`: the one definition is the crate's
 /// (`geometry`, `sampler`, `batch`), so Python reads them instead of restating them. Pairs are
 /// tuples `(x, y)` or `(low, high)`, px.
@@ -256,6 +320,10 @@ fn add_constants(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("PUSHT_START_GAP", sim::sampler::START_GAP)?;
     m.add("PUSHT_OBS_DIM", OBS_DIM)?;
     m.add("PUSHT_MAX_ENVS", sim::MAX_ENVS)?;
+    m.add("PUSHT_CLOUD_CHANNELS", sim::sensor::CLOUD_CHANNELS)?;
+    m.add("PUSHT_CLASS_T", sim::sensor::CLASS_T)?;
+    m.add("PUSHT_CLASS_GOAL", sim::sensor::CLASS_GOAL)?;
+    m.add("PUSHT_GOAL_RADIUS", sim::sensor::GOAL_RADIUS)?;
     Ok(())
 }
 
@@ -264,5 +332,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyPushTBatch>()?;
     m.add_class::<PyPushTExpert>()?;
     m.add_function(wrap_pyfunction!(pusht_sample_poses, m)?)?;
+    m.add_function(wrap_pyfunction!(pusht_row_seeds, m)?)?;
+    m.add_function(wrap_pyfunction!(pusht_sensor_clouds, m)?)?;
     Ok(())
 }

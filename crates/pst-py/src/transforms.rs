@@ -12,6 +12,7 @@ use numpy::{
     PyArrayDescrMethods, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArray,
     PyUntypedArrayMethods,
 };
+use pst_transforms::cloud::{self, Ball, CloudShape};
 use pst_transforms::error::shape_string;
 use pst_transforms::{project, se2, se3, validate, TransformError};
 use pyo3::exceptions::{PyMemoryError, PyTypeError, PyValueError};
@@ -206,8 +207,79 @@ fn project_to_ball<'py>(
     })
 }
 
+/// Clouds `(B, N, C)` (coordinates, class channels, mask) mapped into a problem space: measured
+/// in `frame` `(B, 3|7)` (None: the world frame), then, with `lam`, brought to the λ-ball by
+/// `mode` `"project"` (points beyond λ onto the sphere) or `"crop"` (dropped; the kept points
+/// packed to the front, empty slots after them). Empty slots (mask 0) come out all zeros.
+#[pyfunction]
+#[pyo3(signature = (cloud, frame=None, lam=None, mode="project", dim=2))]
+fn cloud_to_space<'py>(
+    py: Python<'py>,
+    cloud: Input<'_, 'py>,
+    frame: Option<Input<'_, 'py>>,
+    lam: Option<f64>,
+    mode: &str,
+    dim: usize,
+) -> PyResult<Output<'py>> {
+    let cloud = read("cloud", cloud)?;
+    let frame = frame.map(|f| read("frame", f)).transpose()?;
+    if dim != 2 && dim != 3 {
+        return Err(PyValueError::new_err(format!(
+            "dim: expected 2 or 3, got {dim}"
+        )));
+    }
+    let shape = cloud.shape().to_vec();
+    let [rows, points, channels] = shape[..] else {
+        return Err(PyValueError::new_err(format!(
+            "cloud: expected shape (B, N, C), got {}",
+            shape_string(&shape)
+        )));
+    };
+    let layout = CloudShape {
+        rows,
+        points,
+        channels,
+        dim,
+    };
+    layout.check().map_err(value_error)?;
+    let pose_dim = if dim == 2 { 3 } else { 7 };
+    if let Some(f) = &frame {
+        if f.shape() != [rows, pose_dim] {
+            return Err(PyValueError::new_err(format!(
+                "frame: expected shape (B={rows}, {pose_dim}), got {}",
+                shape_string(f.shape())
+            )));
+        }
+    }
+    let ball = match (lam, mode) {
+        (None, "project" | "crop") => None,
+        (Some(lam), "project") => Some(Ball::Project(lam)),
+        (Some(lam), "crop") => Some(Ball::Crop(lam)),
+        (_, other) => {
+            return Err(PyValueError::new_err(format!(
+                "mode: expected 'project' or 'crop', got {other:?}"
+            )))
+        }
+    };
+    let view = cloud.as_array();
+    let frame_view = frame.as_ref().map(|f| f.as_array());
+    output(py, &shape, "cloud", |out| {
+        with_slice("cloud", &view, |c| {
+            let mut run = |f: Option<&[f64]>| {
+                cloud::cloud_to_space(c, layout, f, ball, out)
+                    .map_err(|e| Failure::Value(e.message(&[rows])))
+            };
+            match &frame_view {
+                Some(fv) => with_slice("frame", fv, |f| run(Some(f))),
+                None => run(None),
+            }
+        })
+    })
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     register_frame_functions(m)?;
+    m.add_function(wrap_pyfunction!(cloud_to_space, m)?)?;
     m.add_function(wrap_pyfunction!(project_to_ball, m)?)?;
     Ok(())
 }

@@ -15,6 +15,9 @@ pub enum Fault {
     /// coordinates near ±1.8e308 (`f64::MAX`) came out infinite or NaN.
     #[error("finite input whose result overflows float64 (coordinates too large)")]
     Overflow,
+    /// A point cloud's mask value other than 0 (an empty slot) or 1 (a point).
+    #[error("mask {0} is not 0 or 1")]
+    Mask(f64),
 }
 
 /// Why a batched transform refused its input.

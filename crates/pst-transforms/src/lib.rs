@@ -10,7 +10,8 @@
 //! - `*_to_frame` measures world entities in a frame (pose p: position R_fᵀ(p − t_f),
 //!   orientation R_fᵀR_p); `*_from_frame` is its inverse; `vectors_*` only rotate.
 //!
-//! Each facet has its file: [`se2`], [`se3`], [`project`]; [`validate`] holds the checks
+//! Each facet has its file: [`se2`], [`se3`], [`project`], [`cloud`] (point clouds in P, T1
+//! and T2); [`validate`] holds the checks
 //! and [`error`] the one error type. Large batches run on rayon's pool.
 //!
 //! ```
@@ -22,6 +23,7 @@
 //! ```
 
 mod batch;
+pub mod cloud;
 pub mod error;
 pub mod project;
 pub mod se2;
