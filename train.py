@@ -8,6 +8,7 @@ report (results.json, report.md, figures) into one run directory.
     python train.py --spaces T2 --lam 50,100,150,300 # a λ ablation of T2
     python train.py --lam 150                        # T2 at a given λ (default: auto, pst lambda)
     python train.py --data my_demos.mcap             # your own dataset (teleop, ROS 2 bag, LeRobot)
+    python train.py --obs points                     # P, T1, T2 on the sensor's point clouds
 
 Re-running a command with the same --out resumes it.
 """
@@ -21,7 +22,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, get_args
 
 if TYPE_CHECKING:
     from pst.run.config import RunConfig
@@ -45,9 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     and, for the sizes, what they resolve to on the default task."""
     from pst.cli.args import lam_values, seed_value, seeds, space_names
     from pst.policies.config import POLICIES
-    from pst.run.config import DEVICES, make_run_config
+    from pst.run.config import DEVICES, OBS, make_run_config
     from pst.tasks import TASK_NAMES, get_task
     from pst.train.config import PROFILES
+    from pst.transforms.point_clouds import BallMode, PushTSensor
+
+    sensor = PushTSensor()
 
     default = {name: p.default for name, p in inspect.signature(make_run_config).parameters.items()}
     env = default["env"]
@@ -146,6 +150,30 @@ def build_parser() -> argparse.ArgumentParser:
         default=default["eval_seed"],
         help="seed of the fixed ID and OOD evaluation starts (default: %(default)s)",
     )
+    clouds = p.add_argument_group("point clouds (--obs points: the sensor's cloud in place of the objects' poses)")
+    clouds.add_argument(
+        "--obs",
+        default=default["obs"],
+        choices=OBS,
+        help="what the policy observes besides the EE: the objects' poses, or the task's sensor cloud "
+        "(docs/POINT_CLOUDS.md; default: %(default)s)",
+    )
+    clouds.add_argument(
+        "--points", type=int, default=None, help=f"slots per cloud (default: {sensor.n_points})"
+    )
+    clouds.add_argument(
+        "--noise", type=float, default=None, help=f"sensor noise, std per coordinate in px (default: {sensor.noise:g})"
+    )
+    clouds.add_argument(
+        "--dropout", type=float, default=None, help=f"probability a point is lost (default: {sensor.dropout:g})"
+    )
+    clouds.add_argument(
+        "--ball",
+        default=default["ball"],
+        choices=get_args(BallMode),
+        help="how T2 brings a cloud to the λ-ball: project points beyond λ onto it, or crop them "
+        "(default: %(default)s)",
+    )
     p.add_argument(
         "--workers",
         type=int,
@@ -188,6 +216,11 @@ def main(argv: list[str] | None = None) -> int:
             data_dir=args.data_dir,
             workers=args.workers,
             data=None if args.data is None else str(args.data),
+            obs=args.obs,
+            points=args.points,
+            noise=args.noise,
+            dropout=args.dropout,
+            ball=args.ball,
         )
     except ValueError as e:
         parser.error(str(e))

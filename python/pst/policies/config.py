@@ -36,6 +36,19 @@ def _check_common(cfg: MLPConfig | DiffusionConfig) -> None:
         raise ValueError(f"weight_decay: expected >= 0, got {cfg.weight_decay}")
     if cfg.warmup_steps < 0:
         raise ValueError(f"warmup_steps: expected >= 0, got {cfg.warmup_steps}")
+    if cfg.cloud_points < 0:
+        raise ValueError(f"cloud_points: expected >= 0 (0: no point cloud), got {cfg.cloud_points}")
+    if cfg.cloud_points and cfg.cloud_channels < 2:
+        raise ValueError(f"cloud_channels: expected >= 2 (coordinates and a mask), got {cfg.cloud_channels}")
+    if not cfg.encoder_widths or min(cfg.encoder_widths) < 1 or cfg.encoder_dim < 1:
+        raise ValueError(
+            f"encoder_widths, encoder_dim: expected sizes >= 1, got {cfg.encoder_widths}, {cfg.encoder_dim}"
+        )
+
+
+_CLOUD_FIELDS = ("cloud_points", "cloud_channels", "encoder_widths", "encoder_dim")
+"""The point-cloud encoder's fields: left out of a config's dict when it has no cloud, so that
+the dicts of state-only runs (and the run directories that store them) stay as they were."""
 
 
 @dataclass(frozen=True)
@@ -69,6 +82,14 @@ class MLPConfig:
     """The paper evaluates the trained weights themselves."""
     ema_power: float = 0.75
     ema_max_decay: float = 0.9999
+    cloud_points: int = 0
+    """N, slots per cloud of a point-cloud input (`pst.transforms.point_clouds`); 0: no cloud."""
+    cloud_channels: int = 4
+    """Values per slot, the mask last."""
+    encoder_widths: tuple[int, ...] = (64, 128)
+    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`)."""
+    encoder_dim: int = 128
+    """The cloud feature per observation step."""
 
     def __post_init__(self) -> None:
         _check_common(self)
@@ -131,6 +152,14 @@ class DiffusionConfig:
     ema_power: float = 0.75
     """EMA decay after k updates: `1 - (1 + k)^-power`, clamped to `[0, ema_max_decay]`."""
     ema_max_decay: float = 0.9999
+    cloud_points: int = 0
+    """N, slots per cloud of a point-cloud input (`pst.transforms.point_clouds`); 0: no cloud."""
+    cloud_channels: int = 4
+    """Values per slot, the mask last."""
+    encoder_widths: tuple[int, ...] = (64, 128)
+    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`)."""
+    encoder_dim: int = 128
+    """The cloud feature per observation step."""
 
     def __post_init__(self) -> None:
         _check_common(self)
@@ -174,7 +203,11 @@ order tables and figures list them."""
 
 def config_to_dict(config: PolicyConfig) -> dict:
     """A JSON-serialisable dict; `config_from_dict` inverts it."""
-    return asdict(config)
+    d = asdict(config)
+    if not config.cloud_points:
+        for name in _CLOUD_FIELDS:
+            del d[name]
+    return d
 
 
 def config_from_dict(d: dict) -> PolicyConfig:
@@ -183,6 +216,7 @@ def config_from_dict(d: dict) -> PolicyConfig:
     if kind not in POLICIES:
         raise ValueError(f"config: unknown policy type {kind!r}; expected one of {', '.join(POLICIES)}")
     fields = dict(d)
-    if "betas" in fields:
-        fields["betas"] = tuple(fields["betas"])
+    for name in ("betas", "encoder_widths"):
+        if name in fields:
+            fields[name] = tuple(fields[name])
     return POLICIES[kind].config(**fields)

@@ -15,6 +15,7 @@ from diffusers import DDIMScheduler, DDPMScheduler
 
 from pst.policies.base import Batch, PolicyNetwork
 from pst.policies.config import DiffusionConfig
+from pst.policies.point_encoder import step_encoder
 from pst.policies.transformer import TransformerForDiffusion
 
 
@@ -28,10 +29,12 @@ class DiffusionPolicy(PolicyNetwork):
         if d_in % config.history:
             raise ValueError(f"d_in: expected a multiple of history={config.history} (step-major features), got {d_in}")
         self.config = config
+        # A point cloud in the input: each observation token is its step's encoded cloud.
+        self.encoder = step_encoder(config, d_in)
         self.model = TransformerForDiffusion(
             action_dim=d_out,
             horizon=config.chunk,
-            cond_dim=d_in // config.history,
+            cond_dim=d_in // config.history if self.encoder is None else self.encoder.out_dim,
             n_obs_steps=config.history,
             n_layers=config.n_layers,
             n_heads=config.n_heads,
@@ -55,6 +58,8 @@ class DiffusionPolicy(PolicyNetwork):
         )
 
     def _cond(self, x: torch.Tensor) -> torch.Tensor:
+        if self.encoder is not None:
+            return self.encoder(x)
         return x.view(x.shape[0], self.history, self.d_in // self.history)
 
     def forward(self, batch: Batch) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -81,6 +86,11 @@ class DiffusionPolicy(PolicyNetwork):
         return sample
 
     def make_optimizer(self) -> torch.optim.Optimizer:
-        return torch.optim.AdamW(
-            self.model.optim_groups(self.config.weight_decay), lr=self.config.lr, betas=self.config.betas
-        )
+        groups = self.model.optim_groups(self.config.weight_decay)
+        if self.encoder is not None:
+            # As the transformer's: weight decay on the linear weights, none on biases and LayerNorms.
+            linear = [m.weight for m in self.encoder.modules() if isinstance(m, torch.nn.Linear)]
+            ids = {id(p) for p in linear}
+            groups[0]["params"] = list(groups[0]["params"]) + linear
+            groups[1]["params"] = list(groups[1]["params"]) + [p for p in self.encoder.parameters() if id(p) not in ids]
+        return torch.optim.AdamW(groups, lr=self.config.lr, betas=self.config.betas)

@@ -8,11 +8,15 @@ network's inputs and targets themselves, as `pst.data.windows.make_dataset` retu
 
 from __future__ import annotations
 
-from typing import Literal
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import torch
 from torch import nn
+
+if TYPE_CHECKING:
+    from pst.transforms.problem_space import ColumnPool
 
 NormMode = Literal["standard", "minmax"]
 """`standard`: zero mean, unit std (the paper's MLP); `minmax`: each feature's range onto
@@ -44,9 +48,13 @@ class Normalizer(nn.Module):
         self.register_buffer("offset", offset.to(torch.float32).clone())
 
     @classmethod
-    def fit(cls, data: np.ndarray, mode: NormMode) -> Normalizer:
+    def fit(cls, data: np.ndarray, mode: NormMode, pools: Sequence[ColumnPool] = ()) -> Normalizer:
         """Statistics per feature of `data (..., D)`, pooled over every leading axis
-        (samples, and the chunk axis of action targets). Computed in float64."""
+        (samples, and the chunk axis of action targets). Computed in float64.
+
+        `pools` (`ProblemSpace.input_pools`): groups of columns that share one map, fitted on
+        their values together (only where their weight columns are 1, when they have some),
+        or left as they are (`identity`): the coordinates of a cloud's points, its mask."""
         data = np.asarray(data, dtype=np.float64)
         if data.ndim < 2 or data.shape[0] == 0:
             raise ValueError(f"data: expected (N, ..., D) with N > 0, got shape {data.shape}")
@@ -67,6 +75,19 @@ class Normalizer(nn.Module):
             offset = np.where(constant, -lo, -1.0 - lo * scale)
         else:
             raise ValueError(f"mode: expected 'standard' or 'minmax', got {mode!r}")
+        for pool in pools:
+            cols = list(pool.columns)
+            if pool.identity:
+                scale[cols], offset[cols] = 1.0, 0.0
+                continue
+            values = flat[:, cols]
+            if pool.weights is not None:
+                values = values[flat[:, list(pool.weights)] == 1.0]
+            if values.size == 0:
+                scale[cols], offset[cols] = 1.0, 0.0
+                continue
+            one = cls.fit(values.reshape(-1, 1), mode)
+            scale[cols], offset[cols] = float(one.scale[0]), float(one.offset[0])
         return cls(torch.from_numpy(scale), torch.from_numpy(offset))
 
     @classmethod

@@ -17,12 +17,17 @@ from pst.eval.sets import EVAL_SEED
 from pst.policies.config import POLICIES, PolicyType
 from pst.train.config import Profile, TrainConfig, recipe
 from pst.transforms.locality import AUTO_LAM
-from pst.transforms.problem_space import Kind
+from pst.transforms.point_clouds import BallMode, PushTSensor
+from pst.transforms.problem_space import Kind, ProblemSpace
 
 if TYPE_CHECKING:
     from pst.tasks.base import Task
 
 Device = Literal["auto", "cpu", "cuda"]
+Obs = Literal["state", "points"]
+"""What the policy observes: the objects' poses (`state`), or the sensor's point cloud (`points`,
+`pst.transforms.point_clouds`), the EE's pose staying proprioception either way."""
+OBS: tuple[Obs, ...] = get_args(Obs)
 SPACES: tuple[Kind, ...] = get_args(Kind)
 Lam = TypeVar("Lam", bound=float | str)
 DEVICES: tuple[Device, ...] = get_args(Device)
@@ -50,6 +55,9 @@ class RunConfig:
         auto_lam: the λ that `auto` resolved to; None when no λ was `auto`.
         data: a pst dataset trained on in place of the task's expert demonstrations
             (`train.py --data`), every episode of it; None: the demonstrations are collected.
+        obs: `state` (poses) or `points` (the task's sensor cloud; `Task.point_cloud_space`).
+        cloud: the sensor of a `points` run; None for `state`.
+        ball: T2's way to the λ-ball on clouds, `project` or `crop` (a `points` run only).
     """
 
     env: str
@@ -70,11 +78,27 @@ class RunConfig:
     workers: int = 1
     auto_lam: float | None = None
     data: str | None = None
+    obs: Obs = "state"
+    cloud: PushTSensor | None = None
+    ball: BallMode = "project"
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["train"] = self.train.to_dict()
+        if self.obs == "state":
+            # A state run's configuration reads as it did before clouds (its run directories resume).
+            for name in ("obs", "cloud", "ball"):
+                del d[name]
         return d
+
+    def space(self, task: Task, kind: Kind, lam: float | None) -> ProblemSpace:
+        """The problem space `kind` of this run on `task`: the task's, seen through the run's
+        sensor when it observes points."""
+        space = task.problem_space(kind, lam, self.train.policy.history, self.train.policy.chunk)
+        if self.obs == "state":
+            return space
+        assert self.cloud is not None  # make_run_config gives a points run its sensor
+        return task.point_cloud_space(space, self.cloud, self.ball)
 
     def jobs(self) -> list[tuple[Kind, float | None, int]]:
         """`(space, lam, seed)` of every training, λ None outside T2."""
@@ -126,6 +150,11 @@ def make_run_config(
     task: Task | None = None,
     base: TrainConfig | None = None,
     data: str | None = None,
+    obs: Obs = "state",
+    points: int | None = None,
+    noise: float | None = None,
+    dropout: float | None = None,
+    ball: BallMode = "project",
 ) -> RunConfig:
     """Resolve a run from a profile and explicit overrides (None: the profile's value).
 
@@ -140,6 +169,10 @@ def make_run_config(
     and `task`, and every episode of it is a demonstration. A dataset of a task pst does not
     simulate (a `RecordedTask`) takes the policy config's defaults and the default profile; the
     paper has no recipe for it.
+
+    `obs="points"` observes the task's sensor cloud (`Task.point_cloud_space`) of `points` slots,
+    with `noise` (px) and `dropout` (None: the sensor's defaults, `PushTSensor`); the policy gets
+    the PointNet encoder for it. `ball`: how T2 brings clouds to the λ-ball.
     """
     from pst.tasks import get_task
     from pst.tasks.recorded import dataset_task
@@ -174,6 +207,21 @@ def make_run_config(
 
     made = recipe(policy, task, profile, base)
     train = made.train
+    if obs not in OBS:
+        raise ValueError(f"obs: expected one of {', '.join(OBS)}, got {obs!r}")
+    cloud = None
+    if obs == "points":
+        defaults = PushTSensor()
+        cloud = PushTSensor(
+            n_points=defaults.n_points if points is None else points,
+            noise=defaults.noise if noise is None else noise,
+            dropout=defaults.dropout if dropout is None else dropout,
+        )
+        # The task's own check that it has a sensor, before any work is done.
+        task.point_cloud_space(task.problem_space("T1", None, 1, 1), cloud, ball)
+        train = dataclasses.replace(train, policy=dataclasses.replace(train.policy, cloud_points=cloud.n_points))
+    elif points is not None or noise is not None or dropout is not None or ball != "project":
+        raise ValueError("points: --points, --noise, --dropout and --ball describe a point-cloud run (--obs points)")
     # T2 with each λ, built now: the problem space's own check of λ, before any work is done.
     for lam in lams:
         if not isinstance(lam, str):  # `auto` is checked once resolved
@@ -205,6 +253,9 @@ def make_run_config(
         data_dir=data_dir,
         workers=workers if workers is not None else made.workers,
         data=data,
+        obs=obs,
+        cloud=cloud,
+        ball=ball,
     )
     for name in ("demos", "eval_id", "eval_ood", "workers"):
         if getattr(cfg, name) < 1:

@@ -179,7 +179,7 @@ def run(
         TrainJob(
             tag,
             seed,
-            task.problem_space(kind, lam, cfg.train.policy.history, cfg.train.policy.chunk),
+            cfg.space(task, kind, lam),
             train_dir(tag, seed),
             # Scored where it trained, right after (`pst.run.schedule`); the seed of its sampling
             # noise differs per training seed.

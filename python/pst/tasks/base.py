@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from pst.data.dataset import Layout
     from pst.data.episode import Episode
     from pst.envs.splits import Split
+    from pst.transforms.point_clouds import BallMode, PushTSensor
     from pst.transforms.problem_space import Kind
 
 DEMO_TAIL = 20
@@ -107,6 +108,11 @@ class Task(abc.ABC):
             chunk=chunk,
             rotation=template.rotation,
         )
+
+    def point_cloud_space(self, space: ProblemSpace, sensor: PushTSensor, ball: BallMode) -> ProblemSpace:
+        """`space` observed through the task's point-cloud sensor (`train.py --obs points`); a
+        task without a sensor raises NotImplementedError."""
+        raise NotImplementedError(f"{self.name}: no point-cloud sensor (--obs points is rust-pusht's)")
 
     def record_demos(self, n: int, seed: int, path: str | os.PathLike[str]) -> list[Episode]:
         """`collect_demos(n, seed)`, written atomically to the dataset `path` with the task's

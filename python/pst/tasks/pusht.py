@@ -19,6 +19,8 @@ from pst.envs import pusht as _pusht
 from pst.tasks.base import DEMO_TAIL, BatchEnv, Task
 from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 from pst.transforms.observation import Observation
+from pst.transforms.point_clouds import BallMode, PointCloudSpace, PushTSensor
+from pst.transforms.problem_space import ProblemSpace
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -117,6 +119,11 @@ class RustPushTTask(Task):
             "success_distance": _pusht.SUCCESS_DISTANCE,
             "demo_tail": DEMO_TAIL,
         }
+
+    def point_cloud_space(self, space: ProblemSpace, sensor: PushTSensor, ball: BallMode) -> PointCloudSpace:
+        """`space` seen through the top-down sensor over the table (`PushTSensor`): the T's top
+        face and the goal's outline as a cloud in place of the T's pose and the target."""
+        return PointCloudSpace.of(space, sensor, ball)
 
     def sample_initial_states(self, split: Split, n: int, seed: int) -> np.ndarray:
         """`(n, 3)` T poses from the env's own sampler (keypoint on the split's torus, uniform

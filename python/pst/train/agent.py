@@ -14,6 +14,7 @@ from pst.policies import Normalizer, PolicyNetwork, make_policy
 from pst.train.checkpoint import load_checkpoint
 from pst.train.config import TrainConfig
 from pst.transforms.observation import Observation
+from pst.transforms.point_clouds import space_from_dict
 from pst.transforms.problem_space import ProblemSpace
 
 
@@ -89,7 +90,7 @@ class Agent:
             if config.policy.type != "diffusion":
                 raise ValueError(f"{', '.join(sampling)}: only a diffusion policy denoises")
             config = replace(config, policy=replace(config.policy, **sampling))
-        space = ProblemSpace.from_dict(state["space"])
+        space = space_from_dict(state["space"])
         policy = make_policy(config.policy, state["dims"]["d_in"], state["dims"]["d_out"])
         weights = state["ema"]["model"] if use_ema and state["ema"] is not None else state["model"]
         policy.load_state_dict(weights)

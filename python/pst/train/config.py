@@ -9,7 +9,7 @@ from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Literal, get_args
 
 from pst.device import PRECISIONS, Precision
-from pst.policies.config import POLICIES, PolicyConfig, PolicyType, config_from_dict
+from pst.policies.config import POLICIES, PolicyConfig, PolicyType, config_from_dict, config_to_dict
 
 if TYPE_CHECKING:
     from pst.tasks.base import Task
@@ -50,7 +50,7 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         """JSON-serialisable; `from_dict` inverts it."""
-        return asdict(self)
+        return {**asdict(self), "policy": config_to_dict(self.policy)}
 
     @classmethod
     def from_dict(cls, d: dict) -> TrainConfig:

@@ -153,6 +153,11 @@ def _train(
         raise ValueError(
             f"space: history, chunk = {space.history}, {space.chunk} but the policy config has {pcfg.history}, {pcfg.chunk}"
         )
+    if getattr(space, "n_points", 0) != pcfg.cloud_points:
+        raise ValueError(
+            f"space: {getattr(space, 'n_points', 0)} cloud points per step, but the policy config has "
+            f"cloud_points={pcfg.cloud_points}"
+        )
     dev = resolve_device(device)
     precision = resolve_precision(config.precision, dev)
     out_dir = Path(out_dir)
@@ -163,7 +168,7 @@ def _train(
     t0 = time.perf_counter()
     data = make_dataset(episodes, space)
     fingerprint = dataset_fingerprint(data)
-    x_norm = Normalizer.fit(data.x, pcfg.normalization)
+    x_norm = Normalizer.fit(data.x, pcfg.normalization, space.input_pools())
     y_norm = Normalizer.fit(data.y, pcfg.normalization)
     x = x_norm.normalize(torch.from_numpy(data.x).float()).to(dev)
     y = y_norm.normalize(torch.from_numpy(data.y).float()).to(dev)

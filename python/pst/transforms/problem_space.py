@@ -53,6 +53,21 @@ def _check_unit_quats(name: str, q: np.ndarray) -> None:
 
 
 @dataclass(frozen=True)
+class ColumnPool:
+    """Input columns that share one normalisation (`pst.policies.Normalizer.fit`): their
+    statistics pooled, over the rows where the `weights` columns (one per column, 0 or 1) are 1
+    when given; or, with `identity`, left as they are."""
+
+    columns: tuple[int, ...]
+    weights: tuple[int, ...] | None = None
+    identity: bool = False
+
+    def __post_init__(self) -> None:
+        if self.weights is not None and len(self.weights) != len(self.columns):
+            raise ValueError(f"weights: expected one per column ({len(self.columns)}), got {len(self.weights)}")
+
+
+@dataclass(frozen=True)
 class ProblemSpace:
     """The space a policy learns in: P (world frame), T1 (EE frame) or T2 (EE frame, λ-ball).
 
@@ -174,6 +189,10 @@ class ProblemSpace:
     def input_dim(self) -> int:
         """D_in = T_X * step_dim."""
         return self.history * self.step_dim
+
+    def input_pools(self) -> tuple[ColumnPool, ...]:
+        """Input columns normalised together (none here: every column on its own)."""
+        return ()
 
     # ---- names -------------------------------------------------------------------------
 
@@ -442,4 +461,4 @@ class ProblemSpace:
         return cls(**kwargs)
 
 
-__all__ = ["ProblemSpace"]
+__all__ = ["ColumnPool", "ProblemSpace"]
