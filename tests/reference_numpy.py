@@ -31,6 +31,7 @@ __all__ = [
     "se3_vectors_to_frame",
     "se3_vectors_from_frame",
     "project_to_ball",
+    "cloud_to_space",
 ]
 
 
@@ -163,3 +164,26 @@ def project_to_ball(points: np.ndarray, lam: float) -> np.ndarray:
     """Points ``(..., D)`` with norm >= lam scaled to norm lam; the others unchanged."""
     norm = np.linalg.norm(points, axis=-1, keepdims=True)
     return np.where(norm < lam, points, points * (lam / np.maximum(norm, np.finfo(float).tiny)))
+
+
+def cloud_to_space(cloud: np.ndarray, frame: np.ndarray | None, lam: float | None, mode: str) -> np.ndarray:
+    """SE(2) clouds ``(B, N, C)`` (x, y, class channels, mask last) in the frames ``(B, 3)``
+    (None: the world), then projected onto (``mode="project"``) or cropped to (``"crop"``) the
+    lam-ball (None: neither). Empty slots come out all zeros; a crop packs the kept slots to the
+    front in their order."""
+    out = cloud.copy()
+    mask = cloud[..., -1] == 1.0
+    if frame is not None:
+        out[..., :2] = se2_points_to_frame(frame, cloud[..., :2])
+    keep = mask
+    if lam is not None:
+        norm = np.sqrt((out[..., :2] ** 2).sum(axis=-1))
+        if mode == "project":
+            out[..., :2] = project_to_ball(out[..., :2], lam)
+        else:
+            keep = mask & (norm <= lam)
+    out[~keep] = 0.0
+    if lam is not None and mode == "crop":
+        order = np.argsort(~keep, axis=1, kind="stable")
+        out = np.take_along_axis(out, order[..., None], axis=1)
+    return out

@@ -86,9 +86,11 @@ class MLPConfig:
     """N, slots per cloud of a point-cloud input (`pst.transforms.point_clouds`); 0: no cloud."""
     cloud_channels: int = 4
     """Values per slot, the mask last."""
-    encoder_widths: tuple[int, ...] = (64, 128)
-    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`)."""
-    encoder_dim: int = 128
+    encoder_widths: tuple[int, ...] = (32, 64)
+    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`); sized
+    for a 2-core CPU: DP3's (64, 128, 256) costs 2.5x the state MLP's step at 64 points, this
+    one 1.4x (docs/BENCHMARKS.md, "Point clouds")."""
+    encoder_dim: int = 64
     """The cloud feature per observation step."""
 
     def __post_init__(self) -> None:
@@ -156,9 +158,11 @@ class DiffusionConfig:
     """N, slots per cloud of a point-cloud input (`pst.transforms.point_clouds`); 0: no cloud."""
     cloud_channels: int = 4
     """Values per slot, the mask last."""
-    encoder_widths: tuple[int, ...] = (64, 128)
-    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`)."""
-    encoder_dim: int = 128
+    encoder_widths: tuple[int, ...] = (32, 64)
+    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`); sized
+    for a 2-core CPU: DP3's (64, 128, 256) costs 2.5x the state MLP's step at 64 points, this
+    one 1.4x (docs/BENCHMARKS.md, "Point clouds")."""
+    encoder_dim: int = 64
     """The cloud feature per observation step."""
 
     def __post_init__(self) -> None:
