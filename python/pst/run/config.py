@@ -218,7 +218,10 @@ def make_run_config(
             dropout=defaults.dropout if dropout is None else dropout,
         )
         # The task's own check that it has a sensor, before any work is done.
-        task.point_cloud_space(task.problem_space("T1", None, 1, 1), cloud, ball)
+        try:
+            task.point_cloud_space(task.problem_space("T1", None, 1, 1), cloud, ball)
+        except NotImplementedError as err:
+            raise ValueError(f"obs: {err}") from None
         train = dataclasses.replace(train, policy=dataclasses.replace(train.policy, cloud_points=cloud.n_points))
     elif points is not None or noise is not None or dropout is not None or ball != "project":
         raise ValueError("points: --points, --noise, --dropout and --ball describe a point-cloud run (--obs points)")
