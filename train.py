@@ -158,9 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="what the policy observes besides the EE: the objects' poses, or the task's sensor cloud "
         "(docs/POINT_CLOUDS.md; default: %(default)s)",
     )
-    clouds.add_argument(
-        "--points", type=int, default=None, help=f"slots per cloud (default: {sensor.n_points})"
-    )
+    clouds.add_argument("--points", type=int, default=None, help=f"slots per cloud (default: {sensor.n_points})")
     clouds.add_argument(
         "--noise", type=float, default=None, help=f"sensor noise, std per coordinate in px (default: {sensor.noise:g})"
     )

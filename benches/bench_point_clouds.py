@@ -66,12 +66,13 @@ def bench_transforms(b: int, n: int, lam: float, repeats: int) -> None:
         t_rust, t_ref = median_seconds([rust, ref], repeats)
         print(f"{name:<14}{t_rust * 1e3:>11.2f}{t_ref * 1e3:>12.2f}{t_ref / t_rust:>14.1f}")
     (t_sensor,) = median_seconds([lambda: sensor.clouds(ee, blocks, targets)], repeats)
-    print(f"\n2. the sensor (Rust): {b} clouds of {n} slots in {t_sensor * 1e3:.2f} ms ({t_sensor / b * 1e6:.2f} µs a cloud)")
+    print(
+        f"\n2. the sensor (Rust): {b} clouds of {n} slots in {t_sensor * 1e3:.2f} ms ({t_sensor / b * 1e6:.2f} µs a cloud)"
+    )
 
 
 def bench_training_step(points: list[int], batch: int, repeats: int) -> None:
     import torch
-
     from pst.policies import MLPConfig, make_policy
 
     torch.set_num_threads(1)
@@ -111,13 +112,17 @@ def bench_training_step(points: list[int], batch: int, repeats: int) -> None:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--batch", type=int, default=11408, help="clouds per transform call (default: the demonstrations' windows)")
+    p.add_argument(
+        "--batch", type=int, default=11408, help="clouds per transform call (default: the demonstrations' windows)"
+    )
     p.add_argument("--n", type=int, default=64, help="slots per cloud of part 1 (default: %(default)s)")
     p.add_argument("--lam", type=float, default=248.0, help="T2's λ, px (default: the auto λ of the state run)")
     p.add_argument("--points", default="32,64,128", help="N of the training-step table (default: %(default)s)")
     p.add_argument("--repeats", type=int, default=7)
     args = p.parse_args()
-    print(f"CPU: {platform.processor() or platform.machine()}, {os.cpu_count()} logical cores; python {platform.python_version()}")
+    print(
+        f"CPU: {platform.processor() or platform.machine()}, {os.cpu_count()} logical cores; python {platform.python_version()}"
+    )
     bench_transforms(args.batch, args.n, args.lam, args.repeats)
     bench_training_step([int(v) for v in args.points.split(",")], 256, args.repeats)
 

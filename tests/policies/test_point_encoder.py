@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from pst.policies import DiffusionConfig, MLPConfig, Normalizer, config_from_dict, config_to_dict, make_policy
 from pst.policies.point_encoder import PointNetEncoder, StepEncoder
 from pst.transforms.problem_space import ColumnPool
@@ -64,7 +63,9 @@ def cloud_batch(b: int, n: int, proprio: int = 0) -> torch.Tensor:
 def test_the_mlp_on_clouds_learns_where_the_points_are():
     # The target is the mean position of the cloud's points: the encoder must read them.
     torch.manual_seed(0)
-    cfg = MLPConfig(cloud_points=16, hidden_layers=2, hidden_dim=64, dropout=0.0, encoder_widths=(16, 32), encoder_dim=32)
+    cfg = MLPConfig(
+        cloud_points=16, hidden_layers=2, hidden_dim=64, dropout=0.0, encoder_widths=(16, 32), encoder_dim=32
+    )
     policy = make_policy(cfg, 2 + 16 * 4, 2)
     opt = policy.make_optimizer()
     x = cloud_batch(256, 16, proprio=2)
@@ -84,7 +85,9 @@ def test_the_mlp_on_clouds_learns_where_the_points_are():
 
 def test_the_diffusion_policy_encodes_each_step_and_trains_its_encoder():
     torch.manual_seed(0)
-    cfg = DiffusionConfig(cloud_points=8, n_layers=1, d_model=16, n_heads=2, chunk=4, n_action_steps=2, num_inference_steps=2)
+    cfg = DiffusionConfig(
+        cloud_points=8, n_layers=1, d_model=16, n_heads=2, chunk=4, n_action_steps=2, num_inference_steps=2
+    )
     policy = make_policy(cfg, 2 * 8 * 4, 2)
     params = {id(p) for g in policy.make_optimizer().param_groups for p in g["params"]}
     assert all(id(p) in params for p in policy.encoder.parameters())
@@ -120,4 +123,6 @@ def test_pooled_columns_share_one_map_from_the_points_alone():
     assert (scale[[2, 4]] == 1).all() and (offset[[2, 4]] == 0).all()
     np.testing.assert_allclose(scale[0], 1 / data[:, 0].std(), rtol=1e-5)  # its own column
     mm = Normalizer.fit(data, "minmax", pools)
-    np.testing.assert_allclose(mm.normalize(torch.tensor([[0.0, points.min(), 0, points.max(), 0, 0]]))[0, [1, 3]], [-1, 1], atol=1e-5)
+    np.testing.assert_allclose(
+        mm.normalize(torch.tensor([[0.0, points.min(), 0, points.max(), 0, 0]]))[0, [1, 3]], [-1, 1], atol=1e-5
+    )

@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 import pytest
-
 from pst.run.config import make_run_config
 from pst.tasks import get_task
 from pst.transforms.point_clouds import PointCloudSpace, PushTSensor

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from pst import _native
 from pst.tasks import get_task
 from pst.transforms.observation import Observation
@@ -158,7 +157,9 @@ def test_rust_agrees_with_the_numpy_reference(mode, lam):
     ).astype(float)
     cloud[cloud[..., 3] == 0] = 0.0
     frame = np.concatenate([rng.normal(0, 20, (b, 2)), rng.uniform(-np.pi, np.pi, (b, 1))], axis=1)
-    np.testing.assert_allclose(cloud_to_space(cloud, frame, lam, mode), R.cloud_to_space(cloud, frame, lam, mode), atol=1e-9)
+    np.testing.assert_allclose(
+        cloud_to_space(cloud, frame, lam, mode), R.cloud_to_space(cloud, frame, lam, mode), atol=1e-9
+    )
 
 
 @pytest.mark.parametrize("mode", ["project", "crop"])
@@ -280,7 +281,12 @@ def test_the_space_round_trips_through_its_dict_and_keeps_the_base_actions():
     s = space("T2", n_points=8, noise=1.0, dropout=0.1)
     back = space_from_dict(s.to_dict())
     assert back == s and isinstance(back, PointCloudSpace)
-    assert isinstance(space_from_dict(ProblemSpace.from_dict(get_task("rust-pusht").problem_space("P", None, 1, 1).to_dict()).to_dict()), ProblemSpace)
+    assert isinstance(
+        space_from_dict(
+            ProblemSpace.from_dict(get_task("rust-pusht").problem_space("P", None, 1, 1).to_dict()).to_dict()
+        ),
+        ProblemSpace,
+    )
     o = obs_of([[100.0, 200.0, 600.0, 900.0, 0.5]])
     a = np.array([[[130.0, 180.0]]])
     base = get_task("rust-pusht").problem_space("T2", 100.0, 1, 1)
@@ -301,3 +307,22 @@ def test_the_space_refuses_bad_observations_and_a_bad_ball():
         s.transform_obs(bad)
     with pytest.raises(ValueError, match="ball: expected one of"):
         PointCloudSpace.of(get_task("rust-pusht").problem_space("T1", None, 1, 1), PushTSensor(), "squash")  # type: ignore[arg-type]
+
+
+def test_cloud_distances_are_each_class_reach_from_the_ee():
+    from types import SimpleNamespace
+
+    from pst.transforms.point_clouds import cloud_distances
+
+    o = get_task("rust-pusht").observation(
+        np.array([[100.0, 750.0, 400.0, 750.0, 0.0], [750.0, 300.0, 750.0, 1000.0, 0.0]])
+    )
+    dist = cloud_distances(space("T1", n_points=400, noise=0.0, dropout=0.0), [SimpleNamespace(obs=o)])
+    assert dist.names == ("block points", "goal points")
+    # The goal outline's farthest point: the target's distance plus the outline's radius.
+    np.testing.assert_allclose(dist.distances[:, 1], [650.0 + GOAL_RADIUS, 450.0 + GOAL_RADIUS], atol=0.5)
+    reach = _native.PUSHT_T_REACH
+    assert (dist.distances[:, 0] <= np.array([300.0, 700.0]) + reach).all()
+    assert (dist.distances[:, 0] >= np.array([300.0, 700.0]) + 0.5 * reach).all()
+    with pytest.raises(ValueError, match="episodes: the dataset has no episodes"):
+        cloud_distances(space("T1"), [])

@@ -9,6 +9,7 @@ from pst.policies.base import Batch, PolicyNetwork
 from pst.policies.config import MLPConfig
 from pst.policies.point_encoder import step_encoder
 
+
 class MLPPolicy(PolicyNetwork):
     """`hidden_layers` x (Linear, ReLU, Dropout), then a linear head to the flat chunk.
 

@@ -39,7 +39,9 @@ class PointNetEncoder(nn.Module):
 
     def forward(self, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         if points.ndim != 3 or mask.shape != points.shape[:2]:
-            raise ValueError(f"points, mask: expected (B, N, C) and (B, N), got {tuple(points.shape)}, {tuple(mask.shape)}")
+            raise ValueError(
+                f"points, mask: expected (B, N, C) and (B, N), got {tuple(points.shape)}, {tuple(mask.shape)}"
+            )
         h = self.point_mlp(points)
         valid = mask.bool()
         h = h.masked_fill(~valid[..., None], float("-inf")).amax(dim=1)
@@ -55,7 +57,9 @@ class StepEncoder(nn.Module):
     are the encoder's input.
     """
 
-    def __init__(self, history: int, step_dim: int, n_points: int, channels: int, widths: tuple[int, ...], out_dim: int):
+    def __init__(
+        self, history: int, step_dim: int, n_points: int, channels: int, widths: tuple[int, ...], out_dim: int
+    ):
         super().__init__()
         self.history, self.n_points, self.channels = history, n_points, channels
         self.proprio_dim = step_dim - n_points * channels

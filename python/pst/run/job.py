@@ -85,7 +85,15 @@ def resolve_lam(cfg: RunConfig, episodes: Sequence[Episode], task: Task) -> tupl
         return cfg, None
     from pst.transforms.locality import choose_lam, episode_distances
 
-    dist = episode_distances(episodes, task.layout.entities, task.layout.targets)
+    if cfg.obs == "points":
+        # On clouds: the reach of each class's points (`cloud_distances`), not the objects' poses.
+        from pst.transforms.point_clouds import PointCloudSpace, cloud_distances
+
+        space = cfg.space(task, "T1", None)
+        assert isinstance(space, PointCloudSpace)
+        dist = cloud_distances(space, episodes)
+    else:
+        dist = episode_distances(episodes, task.layout.entities, task.layout.targets)
     choice = choose_lam(dist)
     lams = resolve_auto(cfg.lams, choice.lam)
     record = {

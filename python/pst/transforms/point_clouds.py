@@ -23,12 +23,14 @@ find the T in the cloud. Its actions are the base space's.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import Any, Literal, get_args
 
 import numpy as np
 
 from pst import _native
+from pst.transforms.locality import EEDistances, Recorded
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ColumnPool, ProblemSpace, _check_array
 
@@ -109,7 +111,13 @@ class PushTSensor:
         targets = _check_array("targets", targets, (b, 2), f"(B={b}, 2)")
         seeds = _native.pusht_row_seeds(np.ascontiguousarray(np.concatenate([ee, blocks, targets], axis=1)), self.seed)
         return _native.pusht_sensor_clouds(
-            blocks, targets, seeds, int(self.n_points), float(self.goal_fraction), float(self.noise), float(self.dropout)
+            blocks,
+            targets,
+            seeds,
+            int(self.n_points),
+            float(self.goal_fraction),
+            float(self.noise),
+            float(self.dropout),
         )
 
 
@@ -205,9 +213,9 @@ class PointCloudSpace(ProblemSpace):
         """The network input `(B, D_in)`: per history step the proprioception, then the cloud."""
         ee, ent, tgt, ext = self._check_obs(obs)
         b, t = ee.shape[:2]
-        proprio = self.proprio_space.transform_obs(
-            Observation(ee, ent[:, :, :0], tgt[:, :, :0], ext)
-        ).reshape(b, t, self.proprio_dim)
+        proprio = self.proprio_space.transform_obs(Observation(ee, ent[:, :, :0], tgt[:, :, :0], ext)).reshape(
+            b, t, self.proprio_dim
+        )
         clouds = self.space_clouds(obs).reshape(b, t, self.n_points * CLOUD_CHANNELS)
         return np.concatenate([proprio, clouds], axis=2).reshape(b, t * self.step_dim)
 
@@ -226,6 +234,23 @@ class PointCloudSpace(ProblemSpace):
         )
 
 
+def cloud_distances(space: PointCloudSpace, episodes: Sequence[Recorded]) -> EEDistances:
+    """How far from the EE a dataset's clouds reach, per class: `(steps, 2)` the distance of the
+    farthest point of the T (`block points`) and of the goal's outline (`goal points`) at every
+    demonstrated step (0 where the sensor saw none of the class). `choose_lam` of these is λ on
+    clouds: just large enough that T2 leaves the demonstrated clouds whole, as the state rule
+    leaves the demonstrated positions whole."""
+    if len(episodes) == 0:
+        raise ValueError("episodes: the dataset has no episodes, so there are no distances to measure")
+    obs = Observation.concatenate([e.obs for e in episodes])
+    step = obs[:, None]  # one-step histories
+    clouds = space.world_clouds(step)[:, 0]
+    reach = np.linalg.norm(clouds[..., :2] - obs.ee[:, None, :2], axis=-1)
+    seen = clouds[..., 3] == 1.0
+    columns = [np.where(seen & (clouds[..., 2] == cls), reach, 0.0).max(axis=1) for cls in (CLASS_T, CLASS_GOAL)]
+    return EEDistances(("block points", "goal points"), np.stack(columns, axis=1))
+
+
 def space_from_dict(d: dict[str, Any]) -> ProblemSpace:
     """The space `to_dict` described: a `PointCloudSpace` when it names a sensor, else a `ProblemSpace`."""
     if "n_points" in d:
@@ -240,6 +265,7 @@ __all__ = [
     "BallMode",
     "PointCloudSpace",
     "PushTSensor",
+    "cloud_distances",
     "cloud_to_space",
     "space_from_dict",
 ]
