@@ -59,6 +59,16 @@ def add_lambda(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--plot", type=Path, default=None, metavar="FILE", help="write the clipped share against λ as a PNG figure"
     )
+    p.add_argument(
+        "--obs",
+        choices=("state", "points"),
+        default="state",
+        help="points: the distances of each class's farthest cloud point from the EE, as train.py --obs points "
+        "chooses λ (docs/POINT_CLOUDS.md; default: %(default)s)",
+    )
+    p.add_argument("--points", type=int, default=None, help="--obs points: slots per cloud (default: train.py's)")
+    p.add_argument("--noise", type=float, default=None, help="--obs points: sensor noise, px (default: train.py's)")
+    p.add_argument("--dropout", type=float, default=None, help="--obs points: lost points' share (default: train.py's)")
     p.set_defaults(run=_run_lambda)
 
 
@@ -71,7 +81,20 @@ def _run_lambda(args: argparse.Namespace) -> int:
         writable(args.plot)
     data = _demonstrations(args)
     m, layout = data.metadata, data.metadata.layout
-    dist = episode_distances(data.episodes, layout.entities, layout.targets)
+    if args.obs == "points":
+        from pst.run.config import make_run_config
+        from pst.tasks import get_task
+        from pst.transforms.point_clouds import PointCloudSpace, cloud_distances
+
+        try:
+            cfg = make_run_config(m.task, obs="points", points=args.points, noise=args.noise, dropout=args.dropout)
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+        space = cfg.space(get_task(m.task), "T1", None)
+        assert isinstance(space, PointCloudSpace)
+        dist = cloud_distances(space, data.episodes)
+    else:
+        dist = episode_distances(data.episodes, layout.entities, layout.targets)
     choice = choose_lam(dist, args.quantile)
     own_lam = task_lam(m.task)
     reference = own_lam[0] if own_lam else None
