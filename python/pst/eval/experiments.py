@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,11 @@ class Experiment:
         task: the task (heat maps, the claims' margin), None where pst has no such task any more.
         duplicates: runs left out because an earlier source held the same space, λ and seed with
             the same results.
-        in_figure: whether the statistics figure shows it (one experiment per policy and data).
+        in_figure: whether the statistics figure shows it (one experiment per policy and data,
+            of state runs: the paper's grid).
+        observation: what the policies observed: `state`, or `points` with the sensor and T2's
+            ball (`train.py --obs points`, docs/POINT_CLOUDS.md), e.g. `points (64 slots, noise 2
+            px, dropout 0.05, project)`.
     """
 
     env: str
@@ -55,6 +60,7 @@ class Experiment:
     task: Task | None = field(repr=False)
     duplicates: tuple[str, ...] = ()
     in_figure: bool = True
+    observation: str = "state"
 
     @property
     def data_key(self) -> tuple:
@@ -70,12 +76,16 @@ class Experiment:
 
     @property
     def label(self) -> str:
-        return f"{self.data_label} · {POLICY_NAMES.get(self.policy, self.policy)}"
+        seen = "" if self.observation == "state" else f" · {self.observation}"
+        return f"{self.data_label} · {POLICY_NAMES.get(self.policy, self.policy)}{seen}"
 
     @property
     def slug(self) -> str:
         """A file-name prefix naming the experiment."""
-        return f"{self.env}-{self.policy}-{self.profile}-{self.epochs}ep-demo{self.demo_seed}-eval{self.eval_seed}"
+        seen = "" if self.observation == "state" else "-" + re.sub(r"[^a-z0-9.]+", "-", self.observation).strip("-")
+        return (
+            f"{self.env}-{self.policy}-{self.profile}-{self.epochs}ep-demo{self.demo_seed}-eval{self.eval_seed}{seen}"
+        )
 
     @property
     def n_runs(self) -> int:
@@ -211,6 +221,7 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
             cfg["eval_ood"],
             cfg.get("n_ood_bins", 5),
             json.dumps(cfg["train"], sort_keys=True),
+            _observation(cfg),
         )
         group = groups.setdefault(
             key, {"records": [], "sources": [], "seen": {}, "inits": {}, "auto": None, "duplicates": {}}
@@ -248,7 +259,7 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
         duplicates = tuple(
             f"{src}: {', '.join(left)} (as in {first})" for (src, first), left in group["duplicates"].items()
         )
-        env, policy, profile, epochs, demos, demo_seed, eval_seed, n_id, n_ood, n_bins, _ = key
+        env, policy, profile, epochs, demos, demo_seed, eval_seed, n_id, n_ood, n_bins, _, observation = key
         task = tasks.get(env) or (get_task(env) if env in TASK_NAMES else None)
         lams = sorted({r["lam"] for r in group["records"] if r["space"] == "T2"})
         main = group["auto"] if group["auto"] in lams else None
@@ -258,10 +269,21 @@ def group_experiments(runs: list[tuple[str, dict[str, Any]]], tasks: dict[str, T
         experiments.append(
             Experiment(
                 env, policy, profile, epochs, demos, demo_seed, eval_seed, n_id, n_ood, n_bins,
-                group["records"], main, tuple(group["sources"]), task, duplicates,
+                group["records"], main, tuple(group["sources"]), task, duplicates, observation=observation,
             )
         )  # fmt: skip
     return _choose_shown(sorted(experiments, key=_order))
+
+
+def _observation(cfg: dict[str, Any]) -> str:
+    """What a run's policies observed (`Experiment.observation`): `state`, or its sensor's cloud."""
+    if cfg.get("obs", "state") == "state":
+        return "state"
+    c = cfg.get("cloud") or {}
+    return (
+        f"points ({c.get('n_points')} slots, noise {c.get('noise'):g} px, dropout {c.get('dropout'):g}, "
+        f"{cfg.get('ball', 'project')})"
+    )
 
 
 def _order(e: Experiment) -> tuple:
@@ -269,7 +291,7 @@ def _order(e: Experiment) -> tuple:
 
     env = TASK_NAMES.index(e.env) if e.env in TASK_NAMES else len(TASK_NAMES)
     policy = list(POLICY_NAMES).index(e.policy) if e.policy in POLICY_NAMES else len(POLICY_NAMES)
-    return (env, e.env, e.demo_seed, e.eval_seed, policy, e.profile, e.epochs)
+    return (env, e.env, e.demo_seed, e.eval_seed, policy, e.profile, e.epochs, e.observation)
 
 
 def _choose_shown(experiments: list[Experiment]) -> list[Experiment]:
@@ -277,6 +299,8 @@ def _choose_shown(experiments: list[Experiment]) -> list[Experiment]:
     the most runs, then the most epochs; the others are reported on their own."""
     best: dict[tuple, Experiment] = {}
     for e in experiments:
+        if e.observation != "state":
+            continue  # the paper's grid is of state runs; point clouds are reported on their own
         key = (e.policy, e.data_key)
         if key not in best or (e.n_runs, e.epochs) > (best[key].n_runs, best[key].epochs):
             best[key] = e

@@ -90,6 +90,19 @@ def lambda_paragraph(choice: dict[str, Any]) -> str:
     )
 
 
+def _observation_lines(cfg: dict[str, Any]) -> list[str]:
+    """What a points run's policies observed (docs/POINT_CLOUDS.md); nothing for a state run."""
+    if cfg.get("obs", "state") == "state":
+        return []
+    c = cfg["cloud"]
+    return [
+        "",
+        f"**Observation: point clouds** (`--obs points`): the sensor's {c['n_points']} slots per step (the T's top "
+        f"face and the goal's outline), noise {c['noise']:g} px, dropout {c['dropout']:g}, sensor seed {c['seed']}; "
+        f"T2 brings clouds to the λ-ball by `{cfg.get('ball', 'project')}`. The T's pose is no input.",
+    ]
+
+
 def render_report(results: dict[str, Any], figures: dict[str, str], claims: Sequence[Claim]) -> str:
     """report.md of a run from its results.json payload, figure file names and the paper's claims
     checked on it (`pst.eval.claims.check_claims`)."""
@@ -109,6 +122,7 @@ def render_report(results: dict[str, Any], figures: dict[str, str], claims: Sequ
         "of the last step of each episode, not the best over the episode. All spaces and seeds are evaluated "
         f"on the same fixed starts: {sets['n_id']} ID and {sets['n_ood']} OOD (seed {sets['seed']}, file "
         f"`{sets['file']}`). Profile `{cfg['profile']}`: {cfg['epochs']} epochs, {cfg['demos']} demonstrations.",
+        *_observation_lines(cfg),
         "",
         summary_markdown(rows),
         "",
