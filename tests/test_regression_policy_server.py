@@ -294,7 +294,8 @@ def test_a_refused_prediction_puts_the_sampling_noise_back(which, request):
 )
 def test_binding_beyond_loopback_warns(host, warns, mlp_checkpoint, monkeypatch, capsys):
     served = []
-    monkeypatch.setattr(deploy, "serve", lambda runner, address, curve: served.append(address) or 0)
+    # pst serve looks `serve` up in its own module (pst.cli.serve), so that is where it is replaced.
+    monkeypatch.setattr("pst.cli.serve.serve", lambda runner, address, curve: served.append(address) or 0)
     assert main(["serve", mlp_checkpoint, "--host", host, "--device", "cpu"]) == 0
     assert served == [f"tcp://{host}:5555"]
     err = capsys.readouterr().err
