@@ -1,0 +1,116 @@
+#!/usr/bin/env python
+"""Does a faster training recipe keep today's quality? Decided on validation starts only.
+
+Runs the main job twice on the task's **validation** starts (`VALIDATION_SEED`; the
+evaluation seed is refused): `base`, the task's default profile as it is, and `candidate`, the
+same with fewer epochs and/or another learning-rate schedule. Then, per space and split (ID,
+OOD), it compares the final reward across seeds: the candidate holds when its mean is at most
+one standard deviation (the base's, across seeds) below the base's mean. Both runs resume from
+their directories (`OUT/base`, `OUT/candidate`); `OUT/comparison.json` gets the table.
+
+    python scripts/recipe_validation.py --env rust-pusht --epochs 60 --lr-schedule cosine \\
+        --out runs/recipe-val
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def _run(out: Path, workers: int | None, **overrides: Any) -> dict[str, Any]:
+    from pst.run.config import make_run_config
+    from pst.run.job import run
+
+    cfg = make_run_config(overrides.pop("env"), overrides.pop("policy"), workers=workers, **overrides)
+    return run(cfg, out, command=" ".join(sys.argv), report=False)
+
+
+def compare(base: dict[str, Any], cand: dict[str, Any]) -> list[dict[str, Any]]:
+    """Per (space, split): both recipes' final reward (mean, std over seeds) and whether the
+    candidate's mean is within one of the base's std below the base's mean."""
+    rows = []
+    cand_rows = {(r["space"], r["lam"] is None): r for r in cand["summary"]}
+    for b in base["summary"]:
+        c = cand_rows[(b["space"], b["lam"] is None)]
+        for split in ("id", "ood"):
+            bm, bs = b[split]["final_reward"]["mean"], b[split]["final_reward"]["std"]
+            cm, cs = c[split]["final_reward"]["mean"], c[split]["final_reward"]["std"]
+            rows.append(
+                {
+                    "space": b["label"],
+                    "split": split,
+                    "base": {"mean": bm, "std": bs, "success": b[split]["success"]["mean"]},
+                    "candidate": {"mean": cm, "std": cs, "success": c[split]["success"]["mean"]},
+                    "holds": bool(cm >= bm - bs),
+                }
+            )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    from pst.eval.sets import VALIDATION_SEED, check_not_eval_seed
+    from pst.fileio import write_json_atomic
+    from pst.policies.config import POLICIES
+    from pst.tasks import get_task
+    from pst.train.config import paper_config
+
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--env", default="rust-pusht")
+    p.add_argument("--policy", default="mlp", choices=sorted(POLICIES))
+    p.add_argument("--epochs", type=int, required=True, help="the candidate's epochs")
+    p.add_argument(
+        "--lr-schedule", choices=("constant", "cosine"), help="the candidate's schedule (default: the base's)"
+    )
+    p.add_argument("--starts-seed", type=int, default=VALIDATION_SEED, help="validation starts' seed (not 1000)")
+    p.add_argument("--workers", type=int, help="trainings at once (default: the profile's)")
+    p.add_argument("--data-dir", default="data")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    check_not_eval_seed(args.starts_seed, "--starts-seed")
+
+    common = {"env": args.env, "policy": args.policy, "eval_seed": args.starts_seed, "data_dir": args.data_dir}
+    base = _run(args.out / "base", args.workers, **common)
+    train_cfg = paper_config(args.policy, get_task(args.env))
+    if args.lr_schedule is not None:
+        train_cfg = dataclasses.replace(
+            train_cfg, policy=dataclasses.replace(train_cfg.policy, lr_schedule=args.lr_schedule)
+        )
+    cand = _run(args.out / "candidate", args.workers, epochs=args.epochs, base=train_cfg, **common)
+
+    rows = compare(base, cand)
+    base_epochs, base_sched = base["config"]["train"]["epochs"], base["config"]["train"]["policy"]["lr_schedule"]
+    cand_sched = cand["config"]["train"]["policy"]["lr_schedule"]
+    print(f"{args.env} {args.policy}, validation starts (seed {args.starts_seed}), final reward, mean ± std over seeds")
+    print(f"base: {base_epochs} epochs, {base_sched}; candidate: {args.epochs} epochs, {cand_sched}")
+    print(f"{'space':8s}{'split':6s}{'base':>20s}{'candidate':>20s}  holds")
+    for r in rows:
+        b, c = r["base"], r["candidate"]
+        print(
+            f"{r['space']:8s}{r['split']:6s}{b['mean']:>12.1f} ± {b['std']:<5.1f}{c['mean']:>12.1f} ± {c['std']:<5.1f}"
+            f"  {'yes' if r['holds'] else 'NO'}"
+        )
+    train_s = {name: res["timings"].get("train_and_evaluate") for name, res in (("base", base), ("candidate", cand))}
+    payload = {
+        "env": args.env,
+        "policy": args.policy,
+        "starts_seed": args.starts_seed,
+        "base": {"epochs": base_epochs, "lr_schedule": base_sched},
+        "candidate": {"epochs": args.epochs, "lr_schedule": cand_sched},
+        "rule": "the candidate's mean final reward >= the base's mean - the base's std across seeds",
+        "rows": rows,
+        "holds": all(r["holds"] for r in rows),
+        "train_and_evaluate_s": train_s,
+        "cpu": base["versions"].get("cpu"),
+    }
+    write_json_atomic(args.out / "comparison.json", json.loads(json.dumps(payload)))
+    print("holds" if payload["holds"] else "does NOT hold", f"(train+evaluate wall s: {train_s})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
