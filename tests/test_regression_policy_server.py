@@ -293,11 +293,6 @@ def test_a_refused_prediction_puts_the_sampling_noise_back(which, request):
     "host, warns", [("127.0.0.1", False), ("localhost", False), ("::1", False), ("0.0.0.0", True), ("*", True)]
 )
 def test_binding_beyond_loopback_warns(host, warns, mlp_checkpoint, monkeypatch, capsys):
-    import sys
-
-    # pst.cli.serve calls deploy.serve through the module; a name of its own would bypass the
-    # stand-in below and serve for real, forever (it did: the test hung, holding port 5555).
-    assert not hasattr(sys.modules["pst.cli.serve"], "serve")
     served = []
     # pst serve looks `serve` up in its own module (pst.cli.serve), so that is where it is replaced.
     monkeypatch.setattr("pst.cli.serve.serve", lambda runner, address, curve: served.append(address) or 0)

@@ -8,8 +8,7 @@ import sys
 from pathlib import Path
 from typing import get_args
 
-from pst import deploy
-from pst.deploy import DEFAULT_PORT, PolicyRunner, curve_keys
+from pst.deploy import DEFAULT_PORT, PolicyRunner, curve_keys, serve
 from pst.device import PRECISIONS
 from pst.policies.config import Sampler
 
@@ -96,8 +95,7 @@ def _run_serve(args: argparse.Namespace) -> int:
         f"{info['entities']}, targets {info['targets']}, extras {info['extras']}; Ctrl-C stops",
         flush=True,
     )
-    # Through the module, so that a test can stand in for the server loop (deploy.serve).
-    answered = deploy.serve(runner, address, curve=args.curve)
+    answered = serve(runner, address, curve=args.curve)
     summary = runner.latency.summary()
     print(f"stopped after {answered} requests; act p50 {summary['p50_ms']:.2f} ms, p99 {summary['p99_ms']:.2f} ms")
     return 0
