@@ -42,3 +42,31 @@ def test_a_stale_block_is_found_and_rewritten(sources):
 def test_an_unknown_kind_is_refused_by_name(sources):
     with pytest.raises(ValueError, match="unknown kind 'tabel'"):
         update_text("<!-- pst-docs: tabel docs/runs -->\n<!-- /pst-docs -->\n", sources)
+
+
+def test_the_committed_report_is_what_pst_report_gives(monkeypatch):
+    # docs/report/ is `pst report docs/runs --out docs/report` (`make docs`), run from the root:
+    # its text and claims.json are regenerated here (the figures are not drawn, only named).
+    import json
+
+    from pst.eval.claims import check_claims
+    from pst.eval.experiments import load_experiments
+    from pst.eval.report import claims_json, render_experiments
+
+    monkeypatch.chdir(ROOT)
+    report = ROOT / "docs" / "report"
+    experiments = load_experiments(["docs/runs"])
+    claims = check_claims(experiments)
+
+    def drawn(name: str) -> dict[str, str]:
+        return {name.removesuffix(".png").rsplit("-", 1)[-1]: name} if (report / name).is_file() else {}
+
+    names = {
+        "experiments": [{**drawn(f"{e.slug}-binned.png"), **drawn(f"{e.slug}-heatmaps.png")} for e in experiments],
+        **drawn("statistics.png"),
+        **drawn("lambda_ablation.png"),
+    }
+    assert all("binned" in figures for figures in names["experiments"]), "run `make docs`: a figure is missing"
+    text = render_experiments(experiments, names, claims)
+    assert text == (report / "report.md").read_text(), "docs/report/report.md is stale: run `make docs`"
+    assert json.loads(json.dumps(claims_json(claims))) == json.loads((report / "claims.json").read_text())
