@@ -16,8 +16,8 @@ second job of the same kind.
   (what a second main job, or a test run, does to the first). The ratio busy / idle is what a
   shared machine costs each schedule.
 
-Run: `python benches/bench_time_to_quality.py [--epochs 2] [--steps 30]` (about 3 minutes on 2
-idle cores). The CPU's model and ISA head the output: a time means nothing without them.
+Run: `python benches/bench_time_to_quality.py [--epochs 2] [--steps 30] [--compile]` (about 3
+minutes on 2 idle cores; `--compile` adds each step through `torch.compile`, a lever measured). The CPU's model and ISA head the output: a time means nothing without them.
 """
 
 from __future__ import annotations
@@ -58,9 +58,10 @@ def gemm_rate(m: int, k: int, n: int, dtype: torch.dtype, threads: int, seconds:
     return 2 * m * k * n * reps / (clock() - t0) / 1e9
 
 
-def step_cost(policy_type: str, steps: int) -> tuple[float, float]:
+def step_cost(policy_type: str, steps: int, compiled: bool = False) -> tuple[float, float]:
     """FLOPs of one training step of the default profile of `policy_type` on PushT, and its CPU
-    seconds with one thread (median over `steps`; forward, backward, optimiser step)."""
+    seconds with one thread (median over `steps`; forward, backward, optimiser step); `compiled`:
+    the network through `torch.compile` (its compilation not timed, its FLOPs not counted: 0)."""
     from pst.policies import make_policy
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -73,6 +74,10 @@ def step_cost(policy_type: str, steps: int) -> tuple[float, float]:
     opt = policy.make_optimizer()
     x = torch.randn(cfg.batch_size, space.input_dim)
     y = torch.randn(cfg.batch_size, space.chunk, space.action_dim)
+    counter = FlopCounterMode(display=False)
+    if compiled:
+        net = "model" if policy_type == "diffusion" else "net"
+        setattr(policy, net, torch.compile(getattr(policy, net)))
 
     def step() -> None:
         loss, _ = policy({"x": x, "y": y})
@@ -80,9 +85,12 @@ def step_cost(policy_type: str, steps: int) -> tuple[float, float]:
         loss.backward()
         opt.step()
 
-    counter = FlopCounterMode(display=False)
-    with counter:
-        step()
+    if compiled:
+        for _ in range(3):  # compiles, then warms up
+            step()
+    else:
+        with counter:
+            step()
     times = []
     for _ in range(steps):
         t0 = time.process_time()
@@ -120,6 +128,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--epochs", type=int, default=2, help="epochs per training timed (default: %(default)s)")
     ap.add_argument("--steps", type=int, default=30, help="training steps timed per policy (default: %(default)s)")
+    ap.add_argument("--compile", action="store_true", help="also time each step through torch.compile")
     ap.add_argument("--load", type=Path, help=argparse.SUPPRESS)  # the second job: train until killed
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -161,6 +170,9 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
             f"  {policy_type:9s} {flops / 1e9:5.2f} GFLOP/step, {1e3 * cpu_s:6.1f} ms/step = {flops / cpu_s / 1e9:5.1f} GFLOP/s, "
             f"{100 * flops / cpu_s / 1e9 / peak:3.0f}% of the 1-thread fp32 rate at the MLP's layer shape"
         )
+        if args.compile:
+            _, compiled_s = step_cost(policy_type, args.steps, compiled=True)
+            print(f"  {'':9s} torch.compile'd: {1e3 * compiled_s:6.1f} ms/step = {cpu_s / compiled_s:.2f}x eager")
 
     new_workers = make_run_config("rust-pusht", "mlp").workers
     epochs = make_run_config("rust-pusht", "mlp").train.epochs
