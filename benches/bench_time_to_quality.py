@@ -17,7 +17,8 @@ second job of the same kind.
   shared machine costs each schedule.
 
 Run: `python benches/bench_time_to_quality.py [--epochs 2] [--steps 30] [--compile]` (about 3
-minutes on 2 idle cores; `--compile` adds each step through `torch.compile`, a lever measured). The CPU's model and ISA head the output: a time means nothing without them.
+minutes on 2 idle cores; `--compile` adds each step through `torch.compile`, a lever measured).
+The CPU's model and ISA head the output: a time means nothing without them.
 """
 
 from __future__ import annotations
