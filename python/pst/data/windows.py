@@ -20,8 +20,9 @@ targets, so its cost is paid once per training run rather than per batch.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -84,11 +85,15 @@ def window_index(lengths: Sequence[int], history: int, chunk: int) -> WindowInde
     step = np.arange(len(episode)) - starts[episode]
     last = (steps - 1)[episode][:, None]
     obs = starts[episode][:, None] + np.clip(step[:, None] + np.arange(1 - history, 1)[None, :], 0, last)
-    actions = starts[episode][:, None] + np.clip(step[:, None] + np.arange(1 - history, chunk + 1 - history)[None, :], 0, last)
+    actions = starts[episode][:, None] + np.clip(
+        step[:, None] + np.arange(1 - history, chunk + 1 - history)[None, :], 0, last
+    )
     return WindowIndex(obs=obs, actions=actions, episode=episode, step=step)
 
 
-def gather_windows(episodes: Sequence[Episode], history: int, chunk: int) -> tuple[Observation, np.ndarray, WindowIndex]:
+def gather_windows(
+    episodes: Sequence[Episode], history: int, chunk: int
+) -> tuple[Observation, np.ndarray, WindowIndex]:
     """World-frame windows of every step of every episode.
 
     Returns:
@@ -110,7 +115,7 @@ def gather_windows(episodes: Sequence[Episode], history: int, chunk: int) -> tup
     return flat[index.obs], actions[index.actions], index
 
 
-def make_dataset(episodes: Sequence[Episode], space: "ProblemSpace") -> WindowDataset:
+def make_dataset(episodes: Sequence[Episode], space: ProblemSpace) -> WindowDataset:
     """Windows of every step, `space.history` observations and `space.chunk` actions long,
     mapped into `space`."""
     chunk = int(space.chunk)
