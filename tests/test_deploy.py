@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from policy_server import free_port, running_server
 from pst.cli import main
 from pst.deploy import PolicyRunner, RemotePolicy, check_observation
 from pst.eval.rollout import rollout
@@ -22,6 +21,8 @@ from pst.tasks import get_task
 from pst.train import Agent
 from pst.transforms.observation import Observation
 from pst.transforms.problem_space import ProblemSpace
+
+from tests.policy_server import free_port, running_server
 
 HORIZON = 25
 ROOT = Path(__file__).resolve().parents[1]

@@ -33,7 +33,7 @@ from pst.tasks.pusht import RustPushTTask
 from pst.train import Agent, TrainConfig, train
 from pst.transforms.observation import Observation
 
-DATA = Path(__file__).parent / "data"
+DATA = Path(__file__).parent / "fixtures"
 DATASET = DATA / "golden-pusht.mcap"
 EXPECTED = DATA / "golden-pusht.json"
 
@@ -158,7 +158,7 @@ def noise() -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     group = parser.add_mutually_exclusive_group(required=True)
-    group.add_argument("--regen", action="store_true", help="rewrite tests/data/golden-pusht.{mcap,json}")
+    group.add_argument("--regen", action="store_true", help="rewrite tests/fixtures/golden-pusht.{mcap,json}")
     group.add_argument("--noise", action="store_true", help="measure the float noise and a small real change")
     args = parser.parse_args()
     if args.regen:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import ast
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -34,6 +35,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 _LEVEL = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 PACKAGE = Path(pst.__file__).parent
+ARCHITECTURE = Path(__file__).resolve().parents[1] / "docs" / "ARCHITECTURE.md"
 
 
 def _module_name(path: Path) -> str:
@@ -87,6 +89,15 @@ SOURCES = sorted(PACKAGE.rglob("*.py"))
 def test_every_module_has_a_layer():
     missing = {".".join(_module_name(p).split(".")[:2]) for p in SOURCES} - set(_LEVEL)
     assert not missing, f"modules in no layer: {sorted(missing)}; add them to LAYERS"
+
+
+def test_the_layers_are_those_docs_architecture_md_lists():
+    text = ARCHITECTURE.read_text()
+    found = re.search(r"The Python packages are layers, lowest first: (.*?) at the top\.", text, re.S)
+    assert found, f"{ARCHITECTURE} no longer lists the layers in the sentence this test reads"
+    listed = [re.findall(r"`([^`]+)`", layer) for layer in found.group(1).split(";")]
+    named = [{"pst" if name == "pst" else f"pst.{name}" for name in layer} for layer in listed]
+    assert named == [set(layer) for layer in LAYERS]
 
 
 def test_no_module_imports_a_higher_layer():

@@ -156,7 +156,7 @@ fn writing_is_deterministic() {
 fn golden_file_written_by_python_reads_and_rewrites() {
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../tests/data/golden-pusht.mcap"
+        "/../../tests/fixtures/golden-pusht.mcap"
     );
     let golden = read(&std::fs::read(path).expect("golden file")).expect("reads");
     let meta = &golden.metadata;

@@ -7,7 +7,7 @@ A generated table sits between two markers that say how to make it:
     <!-- /pst-docs -->
 
 `update_text` rewrites every such block from the run files (`python scripts/docs_tables.py`,
-`make docs`), and tests/test_docs_tables.py fails where a committed block differs from what
+`make docs`), and tests/eval/test_docs.py fails where a committed block differs from what
 the run files give. The kinds (`KINDS`), each over the run directories or results.json files
 named (paths relative to the repository root):
 

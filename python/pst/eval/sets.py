@@ -26,7 +26,7 @@ EVAL_SEED = 1000
 VALIDATION_SEED = 2000
 """Seed of the validation starts: the only starts a recipe, sampler, epoch budget or λ rule is
 chosen on. Its sets share no start with `EVAL_SEED`'s (independent child seeds of the same
-samplers; tests/test_eval_sets.py checks every task)."""
+samplers; tests/eval/test_sets.py checks every task)."""
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,44 @@
+"""Every generated table of README.md and docs/*.md is what the committed run files give
+(`pst.eval.docs`; `python scripts/docs_tables.py` rewrites them)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from pst.eval.docs import Sources, stale_blocks, update_text
+
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+@pytest.fixture(scope="module")
+def sources() -> Sources:
+    return Sources(ROOT)
+
+
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+def test_generated_tables_match_the_run_files(path, sources):
+    stale = stale_blocks(path.read_text(), sources)
+    assert not stale, f"{path.name}: stale blocks {stale}; run `python scripts/docs_tables.py`"
+
+
+def test_the_results_tables_are_generated():
+    # The tables the claims and the run files give are blocks, not hand-copied numbers.
+    results = (ROOT / "docs" / "RESULTS.md").read_text()
+    for spec in ("claims docs/runs", "summary docs/runs/pusht-mlp-default", "summary docs/runs/pusht-dp-default"):
+        assert f"<!-- pst-docs: {spec} -->" in results
+    assert "<!-- pst-docs: rule -->" in (ROOT / "docs" / "SWEEPS.md").read_text()
+
+
+def test_a_stale_block_is_found_and_rewritten(sources):
+    text = "intro\n<!-- pst-docs: rule -->\n| an old table |\n<!-- /pst-docs -->\nafter\n"
+    assert stale_blocks(text, sources) == ["rule"]
+    new = update_text(text, sources)
+    assert "| an old table |" not in new and "| at least | A ≥ B |" in new and new.endswith("after\n")
+    assert stale_blocks(new, sources) == [] and update_text(new, sources) == new
+
+
+def test_an_unknown_kind_is_refused_by_name(sources):
+    with pytest.raises(ValueError, match="unknown kind 'tabel'"):
+        update_text("<!-- pst-docs: tabel docs/runs -->\n<!-- /pst-docs -->\n", sources)

@@ -1,0 +1,83 @@
+"""The validation split: starts for choosing recipes, disjoint from the evaluation starts, and the
+tuning scripts' refusal of the evaluation seed."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pst.eval.sets import EVAL_SEED, VALIDATION_SEED, make_eval_sets, make_validation_sets
+from pst.tasks import TASK_NAMES, get_task
+
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+# The scripts that choose a recipe, a sampler, an epoch budget or a λ rule.
+TUNING_SCRIPTS = ("dp_learning_curve.py", "dp_samplers.py", "validate_lambda.py")
+
+
+@pytest.mark.parametrize("env", TASK_NAMES)
+def test_validation_starts_share_no_start_with_the_evaluation_starts(env):
+    task = get_task(env)
+    n_id, n_ood = task.spec.n_eval_id, task.spec.n_eval_ood
+    val = make_validation_sets(task, n_id, n_ood)
+    test = make_eval_sets(task, n_id, n_ood, EVAL_SEED)
+    assert val.seed == VALIDATION_SEED and val.id.shape == test.id.shape and val.ood.shape == test.ood.shape
+    # Object positions, rounded to a micro-unit: no validation start sits on an evaluation start.
+    pos = lambda a: {tuple(p) for p in np.round(task.object_position(a), 6)}  # noqa: E731
+    assert not pos(val.inits) & pos(test.inits)
+    # The same samplers: both sets lie in the same splits (ID at distance 0, OOD beyond it).
+    for sets in (val, test):
+        assert np.all(task.ood_distance(sets.id) == 0) and np.all(task.ood_distance(sets.ood) > 0)
+
+
+def test_validation_sets_refuse_the_evaluation_seed():
+    with pytest.raises(ValueError, match=r"seed: 1000 is the evaluation seed"):
+        make_validation_sets(get_task("rust-pusht"), 4, 4, seed=EVAL_SEED)
+
+
+@pytest.mark.parametrize("script", TUNING_SCRIPTS)
+def test_no_tuning_script_builds_evaluation_starts(script):
+    """Statically: the scripts that choose recipes call make_validation_sets, never make_eval_sets
+    or load_or_make_eval_sets, and never name EVAL_SEED."""
+    tree = ast.parse((SCRIPTS / script).read_text())
+    names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)} | {
+        a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names
+    }
+    assert not names & {"make_eval_sets", "load_or_make_eval_sets", "EVAL_SEED"}, script
+
+
+@pytest.mark.parametrize(
+    ("script", "args"),
+    [
+        ("dp_learning_curve.py", ["--tag", "x", "--starts-seed", str(EVAL_SEED)]),
+        ("dp_samplers.py", ["missing.pt", "--starts-seed", str(EVAL_SEED)]),
+    ],
+)
+def test_tuning_scripts_refuse_the_evaluation_seed(script, args):
+    proc = subprocess.run([sys.executable, SCRIPTS / script, *args], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "--starts-seed: 1000 is the evaluation seed" in proc.stderr
+
+
+def test_lambda_validation_refuses_runs_scored_on_the_evaluation_starts(tmp_path):
+    """validate_lambda.py checks a λ rule: a run directory whose starts are the evaluation
+    starts is refused, naming its starts file."""
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        import validate_lambda
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    task = get_task("rust-pusht")
+    make_eval_sets(task, 2, 2, EVAL_SEED).save(tmp_path / "eval_sets.npz")
+    results = {
+        "_run": tmp_path,
+        "config": {"env": "rust-pusht", "data": "given", "demos": 1, "demo_seed": 0},
+        "dataset": str(tmp_path / "missing.mcap"),
+        "eval_sets": {"seed": EVAL_SEED},
+        "summary": [],
+    }
+    with pytest.raises(ValueError, match=r"runs: .*eval_sets.npz: 1000 is the evaluation seed"):
+        validate_lambda.validate_task([results], "initial")
