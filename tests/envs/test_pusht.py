@@ -13,7 +13,11 @@ _BOX_ADVICE = "ignore:.*recommend using a symmetric and normalized space:UserWar
 
 @pytest.mark.filterwarnings(_BOX_ADVICE)
 @pytest.mark.parametrize("action_mode", ["absolute", "delta"])
-def test_check_env_passes(action_mode):
+def test_check_env_passes(action_mode, monkeypatch):
+    # check_env also draws the env in "human" mode. Without a display SDL falls back to its
+    # offscreen driver, whose EGL teardown terminates the EGL display MuJoCo keeps for the whole
+    # process: a MuJoCo render later in the session then fails with EGL_NOT_INITIALIZED.
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     env = gym.make("pst/RustPushT-v0", action_mode=action_mode, render_mode="rgb_array")
     check_env(env.unwrapped)
 
