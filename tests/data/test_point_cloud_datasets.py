@@ -4,7 +4,6 @@ regenerated bit for bit from a dataset read back (docs/POINT_CLOUDS.md, "Dataset
 from __future__ import annotations
 
 import numpy as np
-
 from pst.data.dataset import read_dataset
 from pst.data.windows import make_dataset
 from pst.tasks import get_task

@@ -3,9 +3,6 @@ cloud problem space, and their refusals of bad input."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 from pst import _native
@@ -21,8 +18,7 @@ from pst.transforms.point_clouds import (
 )
 from pst.transforms.problem_space import ProblemSpace
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-import reference_numpy as R  # noqa: E402  (the tests' numpy implementation)
+from tests import reference_numpy as R
 
 TARGET = np.array(_native.PUSHT_TARGET)
 KEYPOINT = np.array(_native.PUSHT_KEYPOINT)
