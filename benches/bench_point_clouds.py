@@ -83,6 +83,9 @@ def bench_training_step(points: list[int], batch: int, repeats: int) -> None:
     for n in points:
         # The default cloud space: T1/T2 with one step give no proprioception, only the cloud.
         configs.append((f"cloud N = {n}", MLPConfig(cloud_points=n), n * 4))
+    # DP3's widths (its encoder's first two layers and a 128 feature), for the sizing choice.
+    wide = MLPConfig(cloud_points=64, encoder_widths=(64, 128), encoder_dim=128)
+    configs.append(("N = 64, (64, 128)", wide, 64 * 4))
     steps = []
     for _, cfg, d_in in configs:
         policy = make_policy(cfg, d_in, d_out)
@@ -104,10 +107,10 @@ def bench_training_step(points: list[int], batch: int, repeats: int) -> None:
     times = median_seconds(steps, repeats)
     base = times[0]
     print(f"\n3. training step of the MLP (5 x 512), batch {batch}, one torch thread")
-    print(f"{'input':<18}{'ms / step':>10}{'vs state':>10}{'s / 90 epochs*':>16}")
+    print(f"{'input':<19}{'ms / step':>10}{'vs state':>10}{'s / 90 epochs*':>16}")
     for (name, _, _), t in zip(configs, times):
-        # * 90 epochs of 45 steps (11.4 k windows, batch 256): the default profile's 4050 steps.
-        print(f"{name:<18}{t * 1e3:>10.1f}{t / base:>10.2f}{t * 4050:>16.0f}")
+        print(f"{name:<19}{t * 1e3:>10.1f}{t / base:>10.2f}{t * 4050:>16.0f}")
+    print("* the default profile's 4050 steps: 90 epochs of 45 (11,408 windows, batch 256); encoder (32, 64) -> 64")
 
 
 def main() -> None:

@@ -88,8 +88,8 @@ class MLPConfig:
     """Values per slot, the mask last."""
     encoder_widths: tuple[int, ...] = (32, 64)
     """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`); sized
-    for a 2-core CPU: DP3's (64, 128, 256) costs 2.5x the state MLP's step at 64 points, this
-    one 1.4x (docs/BENCHMARKS.md, "Point clouds")."""
+    for a 2-core CPU: at 64 points a training step of the default MLP costs 1.4x the state
+    MLP's with these widths, 2.3x with (64, 128) -> 128 (docs/BENCHMARKS.md, "Point clouds")."""
     encoder_dim: int = 64
     """The cloud feature per observation step."""
 
@@ -160,8 +160,8 @@ class DiffusionConfig:
     """Values per slot, the mask last."""
     encoder_widths: tuple[int, ...] = (32, 64)
     """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`); sized
-    for a 2-core CPU: DP3's (64, 128, 256) costs 2.5x the state MLP's step at 64 points, this
-    one 1.4x (docs/BENCHMARKS.md, "Point clouds")."""
+    for a 2-core CPU: at 64 points a training step of the default MLP costs 1.4x the state
+    MLP's with these widths, 2.3x with (64, 128) -> 128 (docs/BENCHMARKS.md, "Point clouds")."""
     encoder_dim: int = 64
     """The cloud feature per observation step."""
 
