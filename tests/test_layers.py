@@ -1,7 +1,7 @@
 """The package's layers hold: no module imports a higher layer, and no two modules import each
-other, even through others (docs/ARCHITECTURE.md).
+other, even through others (docs/ARCHITECTURE.md); and no module is over 500 lines.
 
-Three checks. No cycle among the files: every import counts, in functions and under
+Three checks of the imports. No cycle among the files: every import counts, in functions and under
 `TYPE_CHECKING` too (a type-only cycle is still two modules that cannot be read apart). Statically, every `import` of a pst module anywhere in a file (functions
 included, `if TYPE_CHECKING:` blocks excepted: type-only references run nothing) names the
 same or a lower layer. Dynamically, each layer's modules import in a fresh interpreter in
@@ -84,6 +84,18 @@ def _imports(tree: ast.Module, *, type_only: bool = False) -> list[tuple[str, in
 
 
 SOURCES = sorted(PACKAGE.rglob("*.py"))
+
+
+MAX_LINES = 500
+"""No module of the package is longer (docs/ARCHITECTURE.md): a longer one is split by concern."""
+
+
+def test_no_module_is_over_500_lines():
+    files = [*SOURCES, *PACKAGE.rglob("*.pyi")]
+    sizes = {str(p.relative_to(PACKAGE.parent)): len(p.read_text().splitlines()) for p in files}
+    over = {path: n for path, n in sizes.items() if n > MAX_LINES}
+    assert not over, f"modules over {MAX_LINES} lines (split them by concern): {over}"
+    assert len(sizes) > 50 and "pst/_native.pyi" in sizes, f"the scan found too few modules: {sorted(sizes)}"
 
 
 def test_every_module_has_a_layer():

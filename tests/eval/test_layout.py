@@ -1,5 +1,6 @@
-"""pst.eval is split by concern: no module over ~500 lines, and no import cycle among its
-modules, type-only imports (`if TYPE_CHECKING:`) and imports inside functions included."""
+"""pst.eval is split by concern: no import cycle among its modules, type-only imports (`if
+TYPE_CHECKING:`) and imports inside functions included, and claims does not import report. (No
+module over 500 lines: tests/test_layers.py checks that over the whole package.)"""
 
 from __future__ import annotations
 
@@ -23,11 +24,6 @@ def _imports() -> dict[str, set[str]]:
                 found |= {a.name.split(".")[2] for a in node.names if a.name.startswith("pst.eval.")}
         graph[path.stem] = found
     return graph
-
-
-def test_no_eval_module_is_over_500_lines():
-    sizes = {p.name: len(p.read_text().splitlines()) for p in EVAL.glob("*.py")}
-    assert all(n <= 500 for n in sizes.values()), sizes
 
 
 def test_eval_modules_import_each_other_without_a_cycle():

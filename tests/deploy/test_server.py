@@ -18,15 +18,16 @@ import numpy as np
 import pytest
 import torch
 import zmq
-from pst import deploy
 from pst.cli import main
 from pst.deploy import (
     MAX_ERROR_CHARS,
     MAX_REQUEST_BYTES,
+    MAX_TIMEOUT_S,
     PolicyRunner,
     RemotePolicy,
     create_curve_keys,
 )
+from pst.deploy.server import _Answers
 from pst.transforms.observation import Observation
 
 from tests.policy_server import free_port, running_server
@@ -223,7 +224,7 @@ class CountingRunner:
 
 def test_numbered_requests_execute_once_and_stale_ones_are_refused():
     runner = CountingRunner()
-    answers = deploy._Answers(runner)
+    answers = _Answers(runner)
 
     def ask(request: dict) -> dict:
         return json.loads(answers.answer(json.dumps(request).encode(), 1))
@@ -465,7 +466,7 @@ def test_remote_policy_timeout_is_checked(timeout_s, message):
 
 def test_the_longest_timeout_is_taken():
     address, thread = _fake_server([])
-    with RemotePolicy(address, timeout_s=deploy.MAX_TIMEOUT_S) as remote:
+    with RemotePolicy(address, timeout_s=MAX_TIMEOUT_S) as remote:
         assert remote.info["action_dim"] == 2
     thread.join(WAIT_S)
 

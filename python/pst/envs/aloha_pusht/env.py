@@ -1,41 +1,12 @@
-"""`pst/AlohaPushT-v0`: the paper's real-robot PushT, simulated: one ALOHA arm (ViperX vx300s)
-pushes a T block on a table to a fixed target, with a simulated tag tracker and actuation error.
-
-Lengths are metres, angles radians, quaternions `w, x, y, z` (qw >= 0). The world frame is the
-arm's base frame: x forward, y left, z up, the table top at z = 0 (docs/ALOHA_PUSHT.md).
-
-Model: the vx300s MJCF and meshes of the `gym-aloha` package (Apache-2.0), loaded from its
-installed files; the scene around it (table, T, target) is pst's. The T is PushT's at the
-real-world scale the paper's λ implies (`SCALE`): its body origin is its keypoint (area
-centroid), the bar along body x at +y.
-
-Control, each step of `CONTROL_DT`: the commanded EE pose (action) is clamped into the
-workspace, passes the actuation model (first-order lag and Gaussian noise), and one
-differential-IK QP (`pst._native.DiffIk`, Clarabel) turns it into a joint step within the joint
-position and speed limits. The joints follow that step exactly (linearly over the physics
-substeps): the servo loop is taken as ideal, the actuation error is the explicit model. Only the
-T is a free body; it is pushed through MuJoCo contacts with the fingers.
-
-Action `(8,)`: EE position (3), EE orientation quaternion (4, unit within 1e-3), normalised
-gripper position in [0, 1] (1 open). The EE is the `pusher` site between the fingertips.
-
-Observation (`pst.transforms.Observation` layout): `ee (7,)` the EE pose (proprioception, exact),
-`entities (1, 7)` the T's pose as the tag tracker reports it, `targets (1, 3)` the target,
-`extras (1,)` the gripper opening in [0, 1].
-
-Reward: minus the distance in metres of the T's keypoint (true pose) from the target. Success:
-that distance at most `SUCCESS_DISTANCE` (the T's orientation is not scored: the paper's
-real-world metrics are distances).
-"""
+"""`AlohaPushTEnv`, the gymnasium env of `pst/AlohaPushT-v0`: the actuation model, the
+differential-IK step, the simulated tag tracker (`Realism`), and the action and observation
+spaces."""
 
 from __future__ import annotations
 
 import dataclasses
-import functools
-import importlib.util
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -44,78 +15,28 @@ import numpy as np
 from gymnasium import spaces
 
 from pst._native import DiffIk
-from pst.transforms.rotations import QUAT_TOL, canonical_quat, positive_w, quat_mul, quat_of_yaw, yaw_of_quat
-
-SCALE = 0.225 / 150.0
-"""Metres per PushT px: the paper's λ is 150 px in simulation and 0.225 m on the robot."""
-T_BAR = (120 * SCALE, 30 * SCALE)
-"""The T's bar, length x width in metres (PushT's 120 x 30 px)."""
-T_STEM = (30 * SCALE, 90 * SCALE)
-"""The T's stem, width x length in metres (PushT's 30 x 90 px)."""
-T_HEIGHT = 0.03
-"""Thickness of the T in metres (a 3D-printed block)."""
-T_MASS = 0.2
-"""Mass of the T in kg."""
-T_FRICTION = 0.5
-"""Sliding friction between the T and the table and fingers."""
-_KEYPOINT_FROM_BAR_EDGE = (T_BAR[0] * T_BAR[1] * T_BAR[1] / 2 + T_STEM[0] * T_STEM[1] * (T_BAR[1] + T_STEM[1] / 2)) / (
-    T_BAR[0] * T_BAR[1] + T_STEM[0] * T_STEM[1]
+from pst.envs.aloha_pusht.scene import (
+    ARM_JOINTS,
+    CONTROL_DT,
+    EE_HOME,
+    FINGER_RANGE,
+    HORIZON,
+    ID_HIGH,
+    ID_LOW,
+    JOINT_SPEED,
+    OOD_HIGH,
+    OOD_LOW,
+    RENDER_SIZE,
+    SUBSTEPS,
+    SUCCESS_DISTANCE,
+    T_HEIGHT,
+    TARGET,
+    WORKSPACE_HIGH,
+    WORKSPACE_LOW,
+    _compiled,
+    t_pose,
 )
-T_BOXES = (
-    ((0.0, _KEYPOINT_FROM_BAR_EDGE - T_BAR[1] / 2), (T_BAR[0] / 2, T_BAR[1] / 2)),
-    ((0.0, _KEYPOINT_FROM_BAR_EDGE - T_BAR[1] - T_STEM[1] / 2), (T_STEM[0] / 2, T_STEM[1] / 2)),
-)
-"""The T's two boxes in its body frame (origin the keypoint): (centre x, y), (half x, half y), m."""
-
-TARGET = np.array([0.46, 0.0])
-"""The keypoint's target on the table, metres: the centre of the ID rectangle (the paper does
-not give it)."""
-TARGET_YAW = 0.0
-"""The target's orientation (drawn on the table; not scored)."""
-SUCCESS_DISTANCE = 20 * SCALE
-"""Success when the keypoint is within this many metres of the target (PushT's 20 px: 3 cm)."""
-ID_LOW, ID_HIGH = np.array([0.31, -0.15]), np.array([0.61, 0.15])
-"""The paper's in-distribution rectangle of T positions, metres."""
-OOD_LOW, OOD_HIGH = np.array([0.2, -0.225]), np.array([0.71, 0.225])
-"""The paper's OOD rectangle (the ID one excluded from it), metres."""
-
-CONTROL_DT = 0.1
-"""Seconds per env step (10 Hz, as PushT)."""
-PHYSICS_DT = 0.02
-"""MuJoCo's timestep in seconds (the contacts' time constant, 0.04 s, is twice it): the T only
-slides and the arm is driven kinematically, so a coarse step is stable, and the env steps at
-over 1,000 steps/s."""
-SUBSTEPS = round(CONTROL_DT / PHYSICS_DT)
-HORIZON = 300
-"""Env steps per episode (30 s)."""
-
-EE_HOME = np.array([0.2, 0.0, 0.12, math.cos(math.pi / 4), 0.0, math.sin(math.pi / 4), 0.0])
-"""The EE's start pose, the same in every episode: 20 cm in front of the base, 12 cm above the
-table, pointing down (the gripper's x axis along world -z)."""
-WORKSPACE_LOW = np.array([0.05, -0.45, 0.012])
-WORKSPACE_HIGH = np.array([0.85, 0.45, 0.35])
-"""Commanded EE positions are clamped into this box (metres); its floor keeps the fingertips
-1.2 cm above the table."""
-ARM_JOINTS = ("waist", "shoulder", "elbow", "forearm_roll", "wrist_angle", "wrist_rotate")
-JOINT_SPEED = 3.0
-"""Joint speed limit in rad/s (the vx300s's servos: about 3 rad/s unloaded)."""
-FINGER_RANGE = (0.021, 0.057)
-"""Finger joint travel in metres (gym-aloha's model): normalised gripper 0 is closed, 1 open."""
-PUSHER_OFFSET = 0.15
-"""Distance in metres from the gripper link's origin to the pusher site between the fingertips,
-along the gripper's x axis (the finger meshes end at 0.1537 m)."""
-
-TIP_RADIUS = 0.009
-"""Radius in metres of the capsule the closed fingertips collide as (the meshes' last 4 cm are
-about 2 cm across); its end lies at the meshes' tip, 4 mm beyond the pusher site."""
-
-TOP_CAMERA = (0.45, 0.0, 1.2)
-"""Position of the `top` camera, metres: above the middle of the OOD rectangle, looking straight
-down with world x up the image and world y to its left."""
-TOP_FOVY = 45.0
-"""The top camera's vertical field of view, degrees."""
-RENDER_SIZE = (480, 640)
-"""Height and width in pixels of `render`'s frames."""
+from pst.transforms.rotations import QUAT_TOL, canonical_quat, positive_w
 
 
 @dataclass(frozen=True)
@@ -154,81 +75,6 @@ class Realism:
     def ideal(cls) -> Realism:
         zeros: dict[str, Any] = {f.name: 0 if f.name == "tracker_latency" else 0.0 for f in dataclasses.fields(cls)}
         return cls(**zeros)
-
-
-def assets_dir() -> Path:
-    """The folder of gym-aloha's MJCF and meshes, found without importing gym-aloha (whose
-    package imports dm_control)."""
-    spec = importlib.util.find_spec("gym_aloha")
-    if spec is None or not spec.submodule_search_locations:
-        raise ModuleNotFoundError("gym-aloha is not installed: pip install gym-aloha==0.1.5 (its vx300s model)")
-    return Path(next(iter(spec.submodule_search_locations))) / "assets"
-
-
-def _scene_xml(assets: Path) -> str:
-    boxes = "\n".join(
-        f'<geom name="t_{name}" type="box" size="{h[0]} {h[1]} {T_HEIGHT / 2}" pos="{c[0]} {c[1]} 0" '
-        f'friction="{T_FRICTION} 0.005 0.0001" rgba="0.4 0.6 0.9 1"/>'
-        for name, (c, h) in zip(("bar", "stem"), T_BOXES)
-    )
-    target = "\n".join(
-        f'<geom type="box" size="{h[0]} {h[1]} 0.0005" pos="{c[0]} {c[1]} 0" contype="0" conaffinity="0" '
-        'rgba="0.2 0.8 0.2 0.4"/>'
-        for c, h in T_BOXES
-    )
-    return f"""
-<mujoco model="aloha_pusht">
-  <compiler angle="radian" meshdir="{assets}" autolimits="true"/>
-  <option timestep="{PHYSICS_DT}" gravity="0 0 -9.81"/>
-  <include file="{assets / "vx300s_dependencies.xml"}"/>
-  <worldbody>
-    <light directional="true" pos="0 0 2" dir="0 0 -1"/>
-    <geom name="table" type="plane" size="1 1 0.01" rgba="0.35 0.35 0.35 1" friction="{T_FRICTION} 0.005 0.0001"/>
-    <camera name="top" pos="{TOP_CAMERA[0]} {TOP_CAMERA[1]} {TOP_CAMERA[2]}" xyaxes="0 -1 0 1 0 0" fovy="{TOP_FOVY}"/>
-    <include file="{assets / "vx300s_left.xml"}"/>
-    <body name="target" pos="{TARGET[0]} {TARGET[1]} 0" euler="0 0 {TARGET_YAW}">{target}</body>
-    <body name="t_block" pos="{TARGET[0]} {TARGET[1]} {T_HEIGHT / 2}">
-      <freejoint name="t_joint"/>
-      <inertial pos="0 0 0" mass="{T_MASS}" diaginertia="{_t_inertia()}"/>
-      {boxes}
-    </body>
-  </worldbody>
-</mujoco>"""
-
-
-def _t_inertia() -> str:
-    """The diagonal inertia (kg m²) of the T about its keypoint, from its two boxes."""
-    area = [4 * h[0] * h[1] for _, h in T_BOXES]
-    total = sum(area)
-    ixx = iyy = izz = 0.0
-    for (c, h), a in zip(T_BOXES, area):
-        m = T_MASS * a / total
-        wx, wy, wz = 2 * h[0], 2 * h[1], T_HEIGHT
-        ixx += m * (wy**2 + wz**2) / 12 + m * c[1] ** 2
-        iyy += m * (wx**2 + wz**2) / 12 + m * c[0] ** 2
-        izz += m * (wx**2 + wy**2) / 12 + m * (c[0] ** 2 + c[1] ** 2)
-    return f"{ixx} {iyy} {izz}"
-
-
-@functools.cache
-def _compiled() -> mujoco.MjModel:
-    """The scene, compiled once per process (each env gets its own MjData)."""
-    spec = mujoco.MjSpec.from_string(_scene_xml(assets_dir()))
-    arm = spec.body("vx300s_left")
-    arm.pos = [0.0, 0.0, 0.0]
-    gripper = spec.body("vx300s_left/gripper_link")
-    gripper.add_site(name="pusher", pos=[PUSHER_OFFSET, 0.0, 0.0], size=[0.005] * 3)
-    # The closed fingertips touch the T through one capsule along their last 5 cm: the convex
-    # hulls MuJoCo collides the finger meshes by slope towards the tips, and a T pushed by them
-    # is wedged under the fingers instead of sliding. No other link collides (none reaches the T).
-    for geom in spec.geoms:
-        if geom.name.startswith("vx300s_left/"):
-            geom.contype, geom.conaffinity = 0, 0
-    tip = gripper.add_geom(name="fingertips", type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[TIP_RADIUS, 0.0, 0.0])
-    tip.fromto = [PUSHER_OFFSET + 0.004 - TIP_RADIUS - 0.03, 0.0, 0.0, PUSHER_OFFSET + 0.004 - TIP_RADIUS, 0.0, 0.0]
-    tip.friction = [T_FRICTION, 0.005, 0.0001]
-    tip.rgba = [0.9, 0.3, 0.3, 0.5]
-    return spec.compile()
 
 
 def _slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
@@ -290,20 +136,6 @@ def observation_space() -> spaces.Dict:
             "extras": spaces.Box(0.0, 1.0, (1,), dtype=np.float64),
         }
     )
-
-
-def table_point(u: float, v: float, height: float = 0.0) -> np.ndarray:
-    """`(2,)` the world `x, y` (metres) seen at the fractions `u` (rightwards) and `v`
-    (downwards) of a `render` frame, on the horizontal plane `height` metres above the table."""
-    half_height = (TOP_CAMERA[2] - height) * math.tan(math.radians(TOP_FOVY) / 2)
-    half_width = half_height * RENDER_SIZE[1] / RENDER_SIZE[0]
-    return np.array([TOP_CAMERA[0] + (1.0 - 2.0 * v) * half_height, TOP_CAMERA[1] - (2.0 * u - 1.0) * half_width])
-
-
-def t_pose(x: float, y: float, yaw: float) -> np.ndarray:
-    """The T's free-joint pose `(7,)` lying on the table with its keypoint at `x, y`."""
-    half = 0.5 * math.remainder(yaw, 2 * math.pi)
-    return np.array([x, y, T_HEIGHT / 2, math.cos(half), 0.0, 0.0, math.sin(half)])
 
 
 class AlohaPushTEnv(gym.Env[dict, np.ndarray]):
@@ -557,108 +389,3 @@ def _home_configuration(env: AlohaPushTEnv) -> np.ndarray:
             raise RuntimeError(f"the arm cannot reach EE_HOME (error {err:.4f} m)")
         _HOME["q"] = env.arm_q()
     return _HOME["q"].copy()
-
-
-# ---- the scripted expert --------------------------------------------------------------------
-
-PUSH_STEP = 0.01
-"""Metres the expert's command leads the pusher by along the push line while pushing (0.1 m/s)."""
-MOVE_STEP = 0.03
-"""Largest EE command step in metres while repositioning (0.3 m/s)."""
-Z_PUSH = 0.015
-"""Pusher height while pushing, metres (fingertips 1.1 cm above the table, the T is 3 cm tall)."""
-Z_CLEAR = 0.075
-"""Pusher height while repositioning over the T, metres."""
-APPROACH = 0.05
-"""Distance in metres behind the contact point at which the expert descends."""
-LINE_TOLERANCE = 0.02
-"""Largest distance in metres of the pusher from the push line at which the expert keeps pushing."""
-OVERRUN = 0.035
-"""How far in metres the pusher may get past the estimated contact point and still count as
-pushing (the contacts are soft, the T turns under the push); beyond, it approaches again."""
-STOP_DISTANCE = 0.4 * SUCCESS_DISTANCE
-"""Keypoint distance from the target in metres below which the expert stops pushing."""
-
-PITCH_NEAR, PITCH_FAR = math.pi / 2, math.pi / 4
-"""The expert's gripper pitch from the horizontal: pointing down (π/2) up to `REACH_NEAR` from
-the base, tilted forward to π/4 from `REACH_FAR` on; the arm reaches 0.65 m pointing down at
-table height and 0.75 m at π/4."""
-REACH_NEAR, REACH_FAR = 0.5, 0.68
-
-
-def expert_orientation(xy: np.ndarray) -> np.ndarray:
-    """`(N, 4)` the expert's EE quaternion for EE positions `xy (N, 2)`: the gripper turned to
-    face away from the base (yaw = azimuth) and pitched down by `PITCH_NEAR` .. `PITCH_FAR`."""
-    r = np.hypot(xy[:, 0], xy[:, 1])
-    w = np.clip((r - REACH_NEAR) / (REACH_FAR - REACH_NEAR), 0.0, 1.0)
-    pitch = PITCH_NEAR + w * (PITCH_FAR - PITCH_NEAR)
-    yaw = np.arctan2(xy[:, 1], xy[:, 0])
-    zeros = np.zeros_like(r)
-    q_pitch = np.stack((np.cos(pitch / 2), zeros, np.sin(pitch / 2), zeros), axis=1)
-    return canonical_quat(quat_mul(quat_of_yaw(yaw), q_pitch))
-
-
-def _exit_distance(xy: np.ndarray, yaw: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """`(N,)` the farthest distance along the unit `direction (N, 2)` from the keypoint `xy` at
-    which a point is still inside the T (posed at `xy, yaw`): where a pusher coming from that
-    side first touches it."""
-    t = np.linspace(0.0, 0.15, 151)
-    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-    # The ray in the T's body frame.
-    dx, dy = direction[:, :1], direction[:, 1:]
-    bx, by = (c * dx + s * dy) * t, (-s * dx + c * dy) * t
-    inside = np.zeros(bx.shape, dtype=bool)
-    for (cx, cy), (hx, hy) in T_BOXES:
-        inside |= (np.abs(bx - cx) <= hx) & (np.abs(by - cy) <= hy)
-    return np.where(inside, t, 0.0).max(axis=1)
-
-
-def expert(obs) -> np.ndarray:
-    """The scripted pusher, a stateless map from the observation (`pst.transforms.Observation`
-    with leading shape `(N,)`) to actions `(N, 8)`.
-
-    It pushes the T's keypoint straight towards the target along the line through both: from
-    above it moves to `APPROACH` behind the point where that line leaves the T, descends, and
-    pushes with the closed fingertips; whenever the pusher drifts more than `LINE_TOLERANCE`
-    off the (moving) line it lifts and approaches again. It works from the tracked T pose, so
-    it sees the tracker's noise, dropouts and latency.
-    """
-    ee = np.asarray(obs.ee, dtype=np.float64)
-    ent = np.asarray(obs.entities, dtype=np.float64)
-    if ee.ndim != 2 or ee.shape[1] != 7 or ent.shape[1:] != (1, 7):
-        raise ValueError(f"obs: expected ee (N, 7) and entities (N, 1, 7), got {ee.shape} and {ent.shape}")
-    hand, z = ee[:, :2], ee[:, 2]
-    t_xy, yaw = ent[:, 0, :2], yaw_of_quat(ent[:, 0, 3:])
-    goal = np.asarray(obs.targets, dtype=np.float64)[:, 0, :2]
-    to_goal = goal - t_xy
-    dist = np.linalg.norm(to_goal, axis=1)
-    u = to_goal / np.maximum(dist, 1e-9)[:, None]
-    contact = t_xy - u * (_exit_distance(t_xy, yaw, -u) + TIP_RADIUS)[:, None]
-    rel = hand - contact
-    along = np.einsum("ij,ij->i", rel, u)
-    lateral = np.abs(rel[:, 0] * u[:, 1] - rel[:, 1] * u[:, 0])
-    behind = contact - APPROACH * u
-    # Anywhere behind the contact on the line counts: the contact estimate jumps by centimetres
-    # when the line passes near a corner of the T and the tracked heading jitters.
-    on_line = (lateral < LINE_TOLERANCE) & (along < OVERRUN)
-    pushing = on_line & (z < Z_PUSH + 0.01)
-    above_start = np.linalg.norm(hand - behind, axis=1) < 0.01
-    descending = above_start | (on_line & ~pushing)
-    done = dist < STOP_DISTANCE
-
-    # Pushing: advance along the line at PUSH_STEP per step, steering back onto it sideways.
-    on_line_point = contact + along[:, None] * u
-    push_xy = on_line_point + PUSH_STEP * u
-    target_xy = np.where(pushing[:, None], push_xy, behind)
-    target_z = np.where(pushing | descending, Z_PUSH, Z_CLEAR)
-    # Lift before moving sideways: low and off the line, go straight up first.
-    lift = ~pushing & ~descending & (z < Z_CLEAR - 0.015)
-    target_xy = np.where(lift[:, None], hand, target_xy)
-    target_xy = np.where(done[:, None], hand, target_xy)
-    target_z = np.where(done, Z_CLEAR, target_z)
-    step = target_xy - hand
-    norm = np.linalg.norm(step, axis=1, keepdims=True)
-    step = step * np.minimum(1.0, MOVE_STEP / np.maximum(norm, 1e-12))
-    n = len(ee)
-    position = np.concatenate((hand + step, target_z[:, None]), axis=1)
-    return np.concatenate((position, expert_orientation(hand + step), np.zeros((n, 1))), axis=1)

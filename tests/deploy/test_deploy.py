@@ -25,7 +25,7 @@ from pst.transforms.problem_space import ProblemSpace
 from tests.policy_server import free_port, running_server
 
 HORIZON = 25
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module", autouse=True)

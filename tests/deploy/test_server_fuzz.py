@@ -10,7 +10,7 @@ one JSON object, either an action of `action_dim` finite numbers or a `ValueErro
 message is at most `MAX_ERROR_CHARS` long; never an "error" (an exception nobody expected).
 
 The default suite runs a bounded, derandomized number of examples (seconds); the `slow` marker
-runs many more, randomly (`pytest -m slow tests/test_deploy_server_fuzz.py`).
+runs many more, randomly (`pytest -m slow tests/deploy/test_server_fuzz.py`).
 """
 
 from __future__ import annotations
