@@ -10,11 +10,12 @@ second job of the same kind.
   transformer, batch 128) counted by torch's `FlopCounterMode`; CPU ms per step with one thread;
   their share of the one-thread matrix-product rate (how far from the machine's limit a step is).
 - **The main job's trainings**: `pst.run.schedule.train_all` on PushT's 200 expert
-  demonstrations, P / T1 / T2 x 3 seeds, `--epochs` epochs each (the profile's 90 would take the
-  whole job's time; the per-epoch cost is the same), wall time old vs new and the projection to
-  the profile's epochs; then both again while a second process runs the new default's trainings
-  (what a second main job, or a test run, does to the first). The ratio busy / idle is what a
-  shared machine costs each schedule.
+  demonstrations, P / T1 / T2 x 3 seeds, at `--epochs` and twice that each (the profile's 90
+  would take the whole job's time): the difference is the per-epoch cost without the fixed costs
+  both pay, and the projection to the profile's epochs is fixed + epochs x per-epoch, old vs new;
+  then both again while a second process runs the new default's trainings (what a second main
+  job, or a test run, does to the first). The ratio busy / idle is what a shared machine costs
+  each schedule. The load average at the start and the end says how idle "idle" was.
 
 Run: `python benches/bench_time_to_quality.py [--epochs 2] [--steps 30] [--compile]` (about 3
 minutes on 2 idle cores; `--compile` adds each step through `torch.compile`, a lever measured).
@@ -24,7 +25,6 @@ The CPU's model and ISA head the output: a time means nothing without them.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import signal
 import subprocess
@@ -127,7 +127,9 @@ def main_job_trainings(epochs: int, workers: int, data_dir: Path, out: Path) -> 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--epochs", type=int, default=2, help="epochs per training timed (default: %(default)s)")
+    ap.add_argument(
+        "--epochs", type=int, default=2, help="epochs per training timed, and twice that (default: %(default)s)"
+    )
     ap.add_argument("--steps", type=int, default=30, help="training steps timed per policy (default: %(default)s)")
     ap.add_argument("--compile", action="store_true", help="also time each step through torch.compile")
     ap.add_argument("--load", type=Path, help=argparse.SUPPRESS)  # the second job: train until killed
@@ -146,6 +148,7 @@ def main() -> None:
 def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
     cpu = cpu_info()
     cores = int(cpu["cores"])
+    print(f"load average at the start: {os.getloadavg()[0]:.1f}")
     print(
         f"CPU: {cpu['model']}, ISA {cpu['isa']} (flags {', '.join(cpu['flags']) or 'none'}), {cores} cores; torch {torch.__version__} ({cpu['torch_capability']} kernels)"
     )
@@ -177,33 +180,44 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
 
     new_workers = make_run_config("rust-pusht", "mlp").workers
     epochs = make_run_config("rust-pusht", "mlp").train.epochs
+    e1, e2 = args.epochs, 2 * args.epochs
     print(
-        f"\nThe main job's 9 MLP trainings, {args.epochs} epochs each (wall s; projection to the profile's {epochs}):"
+        f"\nThe main job's 9 MLP trainings at {e1} and {e2} epochs each (wall s): the difference is {e1} epochs"
+        f" of all nine, without the fixed costs (processes, imports, data windows) that both pay;"
+        f" projected to the profile's {epochs} epochs as fixed + {epochs} x per-epoch:"
     )
     schedules = {"old: 1 at a time x all threads": 1, f"new: {new_workers} at once x 1 thread": new_workers}
-    idle = {name: main_job_trainings(args.epochs, w, data, tmp / f"idle-{w}") for name, w in schedules.items()}
-    for name, wall in idle.items():
-        print(f"  idle   {name:34s} {wall:7.1f} s  -> {wall * epochs / args.epochs / 60:5.1f} min of training")
+    idle = {}
+    for name, w in schedules.items():
+        t1 = main_job_trainings(e1, w, data, tmp / f"idle-{w}-{e1}")
+        t2 = main_job_trainings(e2, w, data, tmp / f"idle-{w}-{e2}")
+        per_epoch = (t2 - t1) / (e2 - e1)
+        idle[name] = t2
+        projected = t1 - e1 * per_epoch + epochs * per_epoch
+        print(
+            f"  idle   {name:34s} {t1:7.1f} s / {t2:7.1f} s: {per_epoch:6.1f} s per epoch of nine,"
+            f" fixed {t1 - e1 * per_epoch:5.1f} s -> {projected / 60:5.1f} min of training"
+        )
     old, new = idle.values()
-    print(f"  ratio old / new (idle): {old / new:.2f}x")
+    print(f"  ratio old / new (idle, {e2} epochs): {old / new:.2f}x")
     # A second job of the new default's kind beside each schedule in turn.
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
     busy = {}
     for name, w in schedules.items():
         # Its own process group, so that its pool's workers die with it.
         other = subprocess.Popen(
-            [sys.executable, __file__, "--epochs", str(args.epochs), "--load", str(data)],
+            [sys.executable, __file__, "--epochs", str(e2), "--load", str(data)],
             env=env,
             start_new_session=True,
         )
         try:
             time.sleep(5)  # its workers started and training
-            busy[name] = main_job_trainings(args.epochs, w, data, tmp / f"busy-{w}")
+            busy[name] = main_job_trainings(e2, w, data, tmp / f"busy-{w}")
         finally:
             os.killpg(other.pid, signal.SIGKILL)
             other.wait()
-        print(f"  busy   {name:34s} {busy[name]:7.1f} s  = {busy[name] / idle[name]:.2f}x its idle time")
-    print(f"  epochs timed: {args.epochs}; steps/epoch {math.ceil(11408 / 256)}")
+        print(f"  busy   {name:34s} {busy[name]:7.1f} s  = {busy[name] / idle[name]:.2f}x its idle time ({e2} epochs)")
+    print(f"  load average at the end: {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":
