@@ -33,9 +33,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import torch
-
-os.environ.setdefault("TQDM_DISABLE", "1")  # the demonstrations' collection bar
+# The demonstrations' collection bar: tqdm reads its TQDM_* overrides when it is imported, which
+# torch may do, so this comes first.
+os.environ.setdefault("TQDM_DISABLE", "1")
+import torch  # noqa: E402
 from pst.device import bf16_native, cpu_info
 from pst.run.config import make_run_config
 from pst.run.schedule import TrainJob, train_all
