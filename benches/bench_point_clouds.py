@@ -18,27 +18,14 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import reference_numpy as R  # noqa: E402  (the tests' numpy implementation, not a package)
-
-
-def median_seconds(works: list[Callable[[], object]], repeats: int) -> list[float]:
-    """The median wall time of each of `works`, run in turn `repeats` times."""
-    times: list[list[float]] = [[] for _ in works]
-    for _ in range(repeats):
-        for work, spent in zip(works, times):
-            start = time.perf_counter()
-            work()
-            spent.append(time.perf_counter() - start)
-    return [statistics.median(spent) for spent in times]
+from bench_transforms import median_seconds  # noqa: E402  (this folder, as a script's sys.path[0])
 
 
 def scenes(b: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
