@@ -8,7 +8,7 @@ overrides what differs (Meta-World: horizon 10, attention dropout 0.3).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Literal, get_args
 
 from pst.policies.normalizer import NormMode
@@ -46,13 +46,29 @@ def _check_common(cfg: MLPConfig | DiffusionConfig) -> None:
         )
 
 
-_CLOUD_FIELDS = ("cloud_points", "cloud_channels", "encoder_widths", "encoder_dim")
-"""The point-cloud encoder's fields: left out of a config's dict when it has no cloud, so that
-the dicts of state-only runs (and the run directories that store them) stay as they were."""
+@dataclass(frozen=True)
+class PointCloudInput:
+    """The point-cloud encoder's fields, shared by every policy config."""
+
+    cloud_points: int = 0
+    """N, slots per cloud of a point-cloud input (`pst.transforms.point_clouds`); 0: no cloud."""
+    cloud_channels: int = 4
+    """Values per slot, the mask last."""
+    encoder_widths: tuple[int, ...] = (32, 64)
+    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`); sized
+    for a 2-core CPU: at 64 points a training step of the default MLP costs 1.4x the state
+    MLP's with these widths, 2.3x with (64, 128) -> 128 (docs/BENCHMARKS.md, "Point clouds")."""
+    encoder_dim: int = 64
+    """The cloud feature per observation step."""
+
+
+_CLOUD_FIELDS = tuple(f.name for f in fields(PointCloudInput))
+"""Left out of a config's dict when it has no cloud, so that the dicts of state-only runs (and
+the run directories that store them) stay as they were."""
 
 
 @dataclass(frozen=True)
-class MLPConfig:
+class MLPConfig(PointCloudInput):
     """Deterministic MLP behavioural cloning (the paper's appendix, Table "MLP BC")."""
 
     type: Literal["mlp"] = "mlp"
@@ -82,16 +98,6 @@ class MLPConfig:
     """The paper evaluates the trained weights themselves."""
     ema_power: float = 0.75
     ema_max_decay: float = 0.9999
-    cloud_points: int = 0
-    """N, slots per cloud of a point-cloud input (`pst.transforms.point_clouds`); 0: no cloud."""
-    cloud_channels: int = 4
-    """Values per slot, the mask last."""
-    encoder_widths: tuple[int, ...] = (32, 64)
-    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`); sized
-    for a 2-core CPU: at 64 points a training step of the default MLP costs 1.4x the state
-    MLP's with these widths, 2.3x with (64, 128) -> 128 (docs/BENCHMARKS.md, "Point clouds")."""
-    encoder_dim: int = 64
-    """The cloud feature per observation step."""
 
     def __post_init__(self) -> None:
         _check_common(self)
@@ -102,7 +108,7 @@ class MLPConfig:
 
 
 @dataclass(frozen=True)
-class DiffusionConfig:
+class DiffusionConfig(PointCloudInput):
     """Chi et al.'s transformer Diffusion Policy (low-dimensional, observations as condition
     tokens), with their PushT hyperparameters."""
 
@@ -154,16 +160,6 @@ class DiffusionConfig:
     ema_power: float = 0.75
     """EMA decay after k updates: `1 - (1 + k)^-power`, clamped to `[0, ema_max_decay]`."""
     ema_max_decay: float = 0.9999
-    cloud_points: int = 0
-    """N, slots per cloud of a point-cloud input (`pst.transforms.point_clouds`); 0: no cloud."""
-    cloud_channels: int = 4
-    """Values per slot, the mask last."""
-    encoder_widths: tuple[int, ...] = (32, 64)
-    """The shared per-point MLP of the PointNet encoder (`pst.policies.point_encoder`); sized
-    for a 2-core CPU: at 64 points a training step of the default MLP costs 1.4x the state
-    MLP's with these widths, 2.3x with (64, 128) -> 128 (docs/BENCHMARKS.md, "Point clouds")."""
-    encoder_dim: int = 64
-    """The cloud feature per observation step."""
 
     def __post_init__(self) -> None:
         _check_common(self)
@@ -219,8 +215,8 @@ def config_from_dict(d: dict) -> PolicyConfig:
     kind = d.get("type")
     if kind not in POLICIES:
         raise ValueError(f"config: unknown policy type {kind!r}; expected one of {', '.join(POLICIES)}")
-    fields = dict(d)
+    values = dict(d)
     for name in ("betas", "encoder_widths"):
-        if name in fields:
-            fields[name] = tuple(fields[name])
-    return POLICIES[kind].config(**fields)
+        if name in values:
+            values[name] = tuple(values[name])
+    return POLICIES[kind].config(**values)
