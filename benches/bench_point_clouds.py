@@ -16,7 +16,6 @@ thread, for each N of `--points` and for the state input, interleaved the same w
 from __future__ import annotations
 
 import argparse
-import os
 import platform
 import sys
 from pathlib import Path
@@ -110,9 +109,9 @@ def main() -> None:
     p.add_argument("--points", default="32,64,128", help="N of the training-step table (default: %(default)s)")
     p.add_argument("--repeats", type=int, default=7)
     args = p.parse_args()
-    print(
-        f"CPU: {platform.processor() or platform.machine()}, {os.cpu_count()} logical cores; python {platform.python_version()}"
-    )
+    from pst.device import cpu_summary
+
+    print(f"CPU: {cpu_summary()}; python {platform.python_version()}")
     bench_transforms(args.batch, args.n, args.lam, args.repeats)
     bench_training_step([int(v) for v in args.points.split(",")], 256, args.repeats)
 
