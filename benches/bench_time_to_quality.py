@@ -108,14 +108,8 @@ def main_job_trainings(epochs: int, workers: int, data_dir: Path, out: Path) -> 
     path = data_dir / "rust-pusht-200-0.mcap"
     episodes = task.load_demos(200, 0, path) if path.exists() else task.record_demos(200, 0, path)
     lam = choose_lam(episode_distances(episodes, task.layout.entities, task.layout.targets)).lam
-    pol = cfg.train.policy
     jobs = [
-        TrainJob(
-            space,
-            seed,
-            task.problem_space(space, lam if space == "T2" else None, pol.history, pol.chunk),
-            out / f"{space}-{seed}",
-        )
+        TrainJob(space, seed, cfg.space(task, space, lam if space == "T2" else None), out / f"{space}-{seed}")
         for space in ("P", "T1", "T2")
         for seed in cfg.seeds
     ]

@@ -22,12 +22,11 @@ from pathlib import Path
 from typing import Any
 
 
-def _run(out: Path, workers: int | None, **overrides: Any) -> dict[str, Any]:
+def _run(out: Path, **overrides: Any) -> dict[str, Any]:
     from pst.run.config import make_run_config
     from pst.run.job import run
 
-    cfg = make_run_config(overrides.pop("env"), overrides.pop("policy"), workers=workers, **overrides)
-    return run(cfg, out, command=" ".join(sys.argv), report=False)
+    return run(make_run_config(**overrides), out, command=" ".join(sys.argv), report=False)
 
 
 def compare(base: dict[str, Any], cand: dict[str, Any]) -> list[dict[str, Any]]:
@@ -73,14 +72,20 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     check_not_eval_seed(args.starts_seed, "--starts-seed")
 
-    common = {"env": args.env, "policy": args.policy, "eval_seed": args.starts_seed, "data_dir": args.data_dir}
-    base = _run(args.out / "base", args.workers, **common)
+    common = {
+        "env": args.env,
+        "policy": args.policy,
+        "eval_seed": args.starts_seed,
+        "data_dir": args.data_dir,
+        "workers": args.workers,
+    }
+    base = _run(args.out / "base", **common)
     train_cfg = paper_config(args.policy, get_task(args.env))
     if args.lr_schedule is not None:
         train_cfg = dataclasses.replace(
             train_cfg, policy=dataclasses.replace(train_cfg.policy, lr_schedule=args.lr_schedule)
         )
-    cand = _run(args.out / "candidate", args.workers, epochs=args.epochs, base=train_cfg, **common)
+    cand = _run(args.out / "candidate", epochs=args.epochs, base=train_cfg, **common)
 
     rows = compare(base, cand)
     base_epochs, base_sched = base["config"]["train"]["epochs"], base["config"]["train"]["policy"]["lr_schedule"]
