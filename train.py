@@ -3,7 +3,7 @@
 problem spaces P, T1 and T2, evaluate each on the same fixed ID and OOD starts, and write a
 report (results.json, report.md, figures) into one run directory.
 
-    python train.py --env rust-pusht                 # quick profile, 11-17 min on 2 AVX-512 cores, 13.5 on AVX2
+    python train.py --env rust-pusht                 # quick profile, 11-17 min on 2 AVX-512 cores, 13.4 on AVX2
     python train.py --env rust-pusht --profile paper # the paper's hyperparameters and seeds
     python train.py --spaces T2 --lam 50,100,150,300 # a λ ablation of T2
     python train.py --lam 150                        # T2 at a given λ (default: auto, pst lambda)
