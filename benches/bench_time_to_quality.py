@@ -41,6 +41,7 @@ from pst.device import bf16_native, cpu_info
 from pst.run.config import make_run_config
 from pst.run.schedule import TrainJob, train_all
 from pst.tasks import get_task
+from pst.train.ema import EMA
 from pst.transforms.locality import choose_lam, episode_distances
 
 
@@ -60,10 +61,13 @@ def gemm_rate(m: int, k: int, n: int, dtype: torch.dtype, threads: int, seconds:
     return 2 * m * k * n * reps / (clock() - t0) / 1e9
 
 
-def step_cost(policy_type: str, steps: int, compiled: bool = False) -> tuple[float, float]:
+def step_cost(policy_type: str, steps: int, compiled: bool = False, fused: bool = True) -> tuple[float, float]:
     """FLOPs of one training step of the default profile of `policy_type` on PushT, and its CPU
-    seconds with one thread (median over `steps`; forward, backward, optimiser step); `compiled`:
-    the network through `torch.compile` (its compilation not timed, its FLOPs not counted: 0)."""
+    seconds with one thread (median over `steps`; forward, backward, optimiser step and the EMA's
+    update where the profile keeps one, as `pst.train.train` does); `compiled`:
+    the network through `torch.compile` (its compilation not timed, its FLOPs not counted: 0);
+    `fused=False`: the policy's optimiser as it was before pst fused it (one Python loop over
+    the parameters, torch's CPU default), the "before" of the optimiser lever."""
     from pst.policies import make_policy
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -74,6 +78,9 @@ def step_cost(policy_type: str, steps: int, compiled: bool = False) -> tuple[flo
     torch.manual_seed(0)
     policy = make_policy(cfg.policy, space.input_dim, space.action_dim).train()
     opt = policy.make_optimizer()
+    if not fused:
+        opt = type(opt)([{**g, "fused": None, "foreach": False} for g in opt.param_groups])
+    ema = EMA(policy, cfg.policy.ema_power, cfg.policy.ema_max_decay) if cfg.policy.ema else None
     x = torch.randn(cfg.batch_size, space.input_dim)
     y = torch.randn(cfg.batch_size, space.chunk, space.action_dim)
     counter = FlopCounterMode(display=False)
@@ -86,6 +93,8 @@ def step_cost(policy_type: str, steps: int, compiled: bool = False) -> tuple[flo
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
+        if ema is not None:
+            ema.update(policy)
 
     if compiled:
         for _ in range(3):  # compiles, then warms up
@@ -168,6 +177,11 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
         print(
             f"  {policy_type:9s} {flops / 1e9:5.2f} GFLOP/step, {1e3 * cpu_s:6.1f} ms/step = {flops / cpu_s / 1e9:5.1f} GFLOP/s, "
             f"{100 * flops / cpu_s / 1e9 / peak:3.0f}% of the 1-thread fp32 rate at the MLP's layer shape"
+        )
+        _, looped_s = step_cost(policy_type, args.steps, fused=False)
+        print(
+            f"  {'':9s} before (per-parameter optimiser loop): {1e3 * looped_s:6.1f} ms/step = "
+            f"{100 * flops / looped_s / 1e9 / peak:3.0f}% of the rate; fused {looped_s / cpu_s:.2f}x faster"
         )
         if args.compile:
             _, compiled_s = step_cost(policy_type, args.steps, compiled=True)

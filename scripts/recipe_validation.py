@@ -8,8 +8,14 @@ OOD), it compares the final reward across seeds: the candidate holds when its me
 one standard deviation (the base's, across seeds) below the base's mean. Both runs resume from
 their directories (`OUT/base`, `OUT/candidate`); `OUT/comparison.json` gets the table.
 
+`--base DIR` takes a finished base run instead (its results.json, e.g. one made by an earlier
+version of pst): the candidate is then today's code, with or without changes of recipe, and
+the comparison says whether a change of implementation (a fused optimiser, a new kernel) keeps
+the quality the base had.
+
     python scripts/recipe_validation.py --env rust-pusht --epochs 60 --lr-schedule cosine \\
         --out runs/recipe-val
+    python scripts/recipe_validation.py --base docs/validation/recipe-mlp-pusht/base --out runs/fused
 """
 
 from __future__ import annotations
@@ -51,6 +57,21 @@ def compare(base: dict[str, Any], cand: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def _finished_base(path: Path, args: argparse.Namespace) -> dict[str, Any]:
+    """The results of a finished base run at `path`, refused unless it is this comparison's
+    task, policy class and validation starts."""
+    results = path / "results.json"
+    if not results.is_file():
+        raise SystemExit(f"--base: {results} does not exist (a finished run directory holds one)")
+    base = json.loads(results.read_text())
+    seen = (base["config"]["env"], base["config"]["policy"], base["config"]["eval_seed"])
+    if seen != (args.env, args.policy, args.starts_seed):
+        raise SystemExit(
+            f"--base: {path} is env, policy, starts seed = {seen}, " f"not {(args.env, args.policy, args.starts_seed)}"
+        )
+    return base
+
+
 def main(argv: list[str] | None = None) -> int:
     from pst.eval.sets import VALIDATION_SEED, check_not_eval_seed
     from pst.fileio import write_json_atomic
@@ -61,7 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--env", default="rust-pusht")
     p.add_argument("--policy", default="mlp", choices=sorted(POLICIES))
-    p.add_argument("--epochs", type=int, required=True, help="the candidate's epochs")
+    p.add_argument("--epochs", type=int, help="the candidate's epochs (default: the profile's)")
+    p.add_argument("--base", type=Path, help="a finished base run directory to compare with, instead of running one")
     p.add_argument(
         "--lr-schedule", choices=("constant", "cosine"), help="the candidate's schedule (default: the base's)"
     )
@@ -79,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         "data_dir": args.data_dir,
         "workers": args.workers,
     }
-    base = _run(args.out / "base", **common)
+    base = _run(args.out / "base", **common) if args.base is None else _finished_base(args.base, args)
     train_cfg = paper_config(args.policy, get_task(args.env))
     if args.lr_schedule is not None:
         train_cfg = dataclasses.replace(
@@ -89,9 +111,11 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = compare(base, cand)
     base_epochs, base_sched = base["config"]["train"]["epochs"], base["config"]["train"]["policy"]["lr_schedule"]
-    cand_sched = cand["config"]["train"]["policy"]["lr_schedule"]
+    cand_epochs, cand_sched = cand["config"]["train"]["epochs"], cand["config"]["train"]["policy"]["lr_schedule"]
     print(f"{args.env} {args.policy}, validation starts (seed {args.starts_seed}), final reward, mean ± std over seeds")
-    print(f"base: {base_epochs} epochs, {base_sched}; candidate: {args.epochs} epochs, {cand_sched}")
+    print(
+        f"base: {base_epochs} epochs, {base_sched} (git {base['versions'].get('git')}); candidate: {cand_epochs} epochs, {cand_sched} (git {cand['versions'].get('git')})"
+    )
     print(f"{'space':8s}{'split':6s}{'base':>20s}{'candidate':>20s}  holds")
     for r in rows:
         b, c = r["base"], r["candidate"]
@@ -104,8 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         "env": args.env,
         "policy": args.policy,
         "starts_seed": args.starts_seed,
-        "base": {"epochs": base_epochs, "lr_schedule": base_sched},
-        "candidate": {"epochs": args.epochs, "lr_schedule": cand_sched},
+        "base": {"epochs": base_epochs, "lr_schedule": base_sched, "git": base["versions"].get("git")},
+        "candidate": {"epochs": cand_epochs, "lr_schedule": cand_sched, "git": cand["versions"].get("git")},
         "rule": "the candidate's mean final reward >= the base's mean - the base's std across seeds",
         "rows": rows,
         "holds": all(r["holds"] for r in rows),

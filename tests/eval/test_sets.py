@@ -4,6 +4,7 @@ tuning scripts' refusal of the evaluation seed."""
 from __future__ import annotations
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -62,14 +63,19 @@ def test_tuning_scripts_refuse_the_evaluation_seed(script, args):
     assert "--starts-seed: 1000 is the evaluation seed" in proc.stderr
 
 
+def _script(name):
+    """The module of scripts/<name>.py."""
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        return __import__(name)
+    finally:
+        sys.path.remove(str(SCRIPTS))
+
+
 def test_lambda_validation_refuses_runs_scored_on_the_evaluation_starts(tmp_path):
     """validate_lambda.py checks a λ rule: a run directory whose starts are the evaluation
     starts is refused, naming its starts file."""
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        import validate_lambda
-    finally:
-        sys.path.remove(str(SCRIPTS))
+    validate_lambda = _script("validate_lambda")
     task = get_task("rust-pusht")
     make_eval_sets(task, 2, 2, EVAL_SEED).save(tmp_path / "eval_sets.npz")
     results = {
@@ -81,3 +87,29 @@ def test_lambda_validation_refuses_runs_scored_on_the_evaluation_starts(tmp_path
     }
     with pytest.raises(ValueError, match=r"runs: .*eval_sets.npz: 1000 is the evaluation seed"):
         validate_lambda.validate_task([results], "initial")
+
+
+def test_recipe_validation_refuses_a_base_scored_on_other_starts(tmp_path):
+    """`--base` compares today's code with a finished run: a run scored on the evaluation
+    starts (or another task's) is refused, naming the argument."""
+    (tmp_path / "results.json").write_text(
+        json.dumps({"config": {"env": "rust-pusht", "policy": "mlp", "eval_seed": EVAL_SEED}})
+    )
+    recipe_validation = _script("recipe_validation")
+    with pytest.raises(SystemExit, match=r"--base: .* starts seed = \('rust-pusht', 'mlp', 1000\)"):
+        recipe_validation.main(["--base", str(tmp_path), "--out", str(tmp_path / "out")])
+    with pytest.raises(SystemExit, match=r"--base: .*results.json does not exist"):
+        recipe_validation.main(["--base", str(tmp_path / "none"), "--out", str(tmp_path / "out")])
+
+
+def test_recipe_validation_holds_within_one_std_of_the_base():
+    """The rule: the candidate's mean final reward is at least the base's mean minus the base's
+    std across seeds, per space and split; just below that it does not hold."""
+    recipe_validation = _script("recipe_validation")
+
+    def results(mean_id, mean_ood, std):
+        split = lambda m: {"final_reward": {"mean": m, "std": std}, "success": {"mean": 0.5}}  # noqa: E731
+        return {"summary": [{"space": "T2", "lam": 150.0, "label": "T2", "id": split(mean_id), "ood": split(mean_ood)}]}
+
+    rows = recipe_validation.compare(results(-40.0, -60.0, 2.0), results(-42.0, -62.01, 9.0))
+    assert [(r["split"], r["holds"]) for r in rows] == [("id", True), ("ood", False)]
