@@ -99,11 +99,13 @@ class RustPushTTask(Task):
         quick={
             # 200 demonstrations are 11.4 k samples: 90 epochs are 4050 optimiser steps. P needs them
             # most: its ID reward went from -53 to -44 px (3 seeds) against 60 epochs, while T1's and
-            # T2's had levelled off. Two trainings at once, one torch thread each: a step of this
-            # MLP gains almost nothing from a second thread (38.8 ms of CPU a step with one, 1.65-1.8 s
-            # an epoch of wall with two, on an AVX2 EPYC), and a two-thread step stalls whenever
-            # anything else takes a core (docs/BENCHMARKS.md, "Time to a trained policy").
-            "mlp": QuickProfile(epochs=90, batch_size=256, seeds=3, workers=2),
+            # T2's had levelled off. One torch thread per training: a step of this MLP gains almost
+            # nothing from a second thread (38.8 ms of CPU a step with one, 1.65-1.8 s an epoch of
+            # wall with two, on an AVX2 EPYC), and a two-thread step stalls whenever anything else
+            # takes a core (docs/BENCHMARKS.md, "Time to a trained policy"). Three at once, as the
+            # DP's: the 9 trainings are 3 rounds that keep both cores busy to the end, where two at
+            # once leave the ninth alone on one core.
+            "mlp": QuickProfile(epochs=90, batch_size=256, seeds=3, workers=3),
         },
     )
 

@@ -34,8 +34,11 @@ class EMA:
     @torch.no_grad()
     def update(self, model: nn.Module) -> None:
         d = self.decay()
-        for ema_p, p in zip(self.averaged.parameters(), model.parameters()):
-            ema_p.mul_(d).add_(p.detach(), alpha=1.0 - d)
+        # The same two operations per element as `ema_p.mul_(d).add_(p, alpha=1 - d)`, in one
+        # call over all tensors instead of a Python loop over them.
+        averaged, trained = list(self.averaged.parameters()), [p.detach() for p in model.parameters()]
+        torch._foreach_mul_(averaged, d)
+        torch._foreach_add_(averaged, trained, alpha=1.0 - d)
         for ema_b, b in zip(self.averaged.buffers(), model.buffers()):
             ema_b.copy_(b)
         self.updates += 1
