@@ -7,6 +7,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __version__: str
+__build_commit__: str
 
 # Transforms (crates/pst-transforms). `frame` is `(..., 3)` (SE(2)) or `(..., 7)` (SE(3));
 # the entities share its leading dims: poses `(..., K, 3|7)`, points and vectors `(..., K, 2|3)`.

@@ -411,6 +411,7 @@ def test_a_run_from_a_git_archive_records_the_archived_commit(tmp_path, monkeypa
     from pathlib import Path
 
     import pst._archive_commit
+    import pst._native
 
     repo = Path(__file__).resolve().parents[2]
     head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
@@ -430,7 +431,31 @@ def test_a_run_from_a_git_archive_records_the_archived_commit(tmp_path, monkeypa
     monkeypatch.setattr(pst._archive_commit, "COMMIT", namespace["COMMIT"])
     assert provenance.git_commit() == f"{head.stdout.strip()} (archive)"
     monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
+    monkeypatch.setattr(pst._native, "__build_commit__", "unknown")
     assert provenance.git_commit() == "unknown"
+
+
+def test_an_installed_wheel_records_the_commit_its_extension_was_built_from(monkeypatch):
+    """No checkout and no archive at run time (a wheel in site-packages): the commit build.rs
+    wrote into the extension, which is this checkout's HEAD when the extension was built here."""
+    import subprocess
+    from pathlib import Path
+
+    import pst._archive_commit
+    import pst._native
+
+    repo = Path(__file__).resolve().parents[2]
+    built = pst._native.__build_commit__
+    assert built.removesuffix("+dirty") and all(c in "0123456789abcdef" for c in built.removesuffix("+dirty"))
+    log = subprocess.run(["git", "-C", str(repo), "log", "--format=%H"], capture_output=True, text=True, check=True)
+    assert built.removesuffix("+dirty") in log.stdout.split()  # a commit of this repository
+
+    def no_git(*args, **kwargs):
+        raise subprocess.CalledProcessError(128, args[0])
+
+    monkeypatch.setattr(subprocess, "run", no_git)
+    monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
+    assert provenance.git_commit() == f"{built} (built)"
 
 
 def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp_path, monkeypatch):
@@ -440,6 +465,7 @@ def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp
     import subprocess
 
     import pst._archive_commit
+    import pst._native
 
     outer = tmp_path / "prefix"
     installed = outer / "site-packages" / "pst"
@@ -451,6 +477,7 @@ def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp
         subprocess.run(["git", "-C", str(outer), *args], check=True, env={**os.environ, **env})
     monkeypatch.setattr(provenance, "__file__", str(installed / "provenance.py"))
     monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
+    monkeypatch.setattr(pst._native, "__build_commit__", "unknown")
     assert provenance.git_commit() == "unknown"
     # The same file tracked by that repository is a checkout: its commit is recorded.
     subprocess.run(["git", "-C", str(outer), "add", "site-packages"], check=True)

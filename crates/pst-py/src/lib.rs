@@ -13,6 +13,8 @@ use pyo3::prelude::*;
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    // The git commit it was built from (build.rs): a wheel's provenance.
+    m.add("__build_commit__", env!("PST_BUILD_COMMIT"))?;
     transforms::register(m)?;
     dataset::register(m)?;
     pusht::register(m)?;

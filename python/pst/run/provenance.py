@@ -20,7 +20,8 @@ def versions() -> dict[str, str]:
 def git_commit() -> str:
     """The commit of the git checkout pst runs from, `+dirty` when its tracked files have
     uncommitted changes; outside a checkout, the commit of the `git archive` it was exported
-    from (`<commit> (archive)`), else `unknown` (an installed wheel).
+    from (`<commit> (archive)`), else the one its native extension was built from
+    (`<commit> (built)`: an installed wheel), else `unknown`.
 
     A checkout counts only if it tracks this file: a wheel installed under some other repository
     (pyenv's own checkout holds its site-packages) must not report that repository's commit."""
@@ -38,5 +39,9 @@ def git_commit() -> str:
         commit = git("rev-parse", "HEAD")
         dirty = git("status", "--porcelain", "--untracked-files=no")
     except (OSError, subprocess.SubprocessError):
-        return "unknown" if COMMIT.startswith("$") else f"{COMMIT} (archive)"
+        if not COMMIT.startswith("$"):
+            return f"{COMMIT} (archive)"
+        from pst import _native
+
+        return "unknown" if _native.__build_commit__ == "unknown" else f"{_native.__build_commit__} (built)"
     return commit + ("+dirty" if dirty else "")
