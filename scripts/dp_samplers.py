@@ -31,6 +31,7 @@ def main() -> None:
         default=VALIDATION_SEED,
         help="seed of the validation starts (not the evaluation seed)",
     )
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (default: 1, one core)")
     ap.add_argument("--out", type=Path, default=None, help="write the table as JSON here")
     args = ap.parse_args()
     try:
@@ -44,6 +45,7 @@ def main() -> None:
     from pst.tasks import get_task
     from pst.train import Agent
 
+    torch.set_num_threads(args.threads)
     task = get_task("rust-pusht")
     sets = make_validation_sets(task, args.n_id, args.n_ood, args.starts_seed)
     splits = sets.splits
