@@ -18,25 +18,15 @@ marker runs many more, randomly (`pytest -m slow tests/test_native_fuzz.py`).
 from __future__ import annotations
 
 import sys
-import warnings
 
 import numpy as np
 import pst._native as native
 import pytest
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import event, given
 from hypothesis import strategies as st
 
 from tests import reference_numpy as R
-
-# Where libcst is installed, hypothesis' pytest plugin imports it to write a patch for a
-# failing example, and libcst's import warns (DeprecationWarning); under the suite's
-# warnings-as-errors that turned a fuzz failure into an INTERNALERROR of the whole session.
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore", DeprecationWarning)
-    try:
-        import hypothesis.extra._patching  # noqa: F401
-    except ImportError:
-        pass
+from tests.fuzzing import fuzz_settings
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -54,10 +44,7 @@ def _ieee_subnormals():
         torch.set_flush_denormal(True)
 
 
-FAST = settings(
-    max_examples=150, derandomize=True, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
-SLOW = settings(max_examples=5000, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST, SLOW = fuzz_settings(150, slow=5000)
 
 # name: (frame width F, entity width E, what the entity is)
 FRAMES = {

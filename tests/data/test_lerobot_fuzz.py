@@ -11,30 +11,17 @@ marker runs many more, randomly (`pytest -m slow tests/data/test_lerobot_fuzz.py
 
 from __future__ import annotations
 
-import warnings
-
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from pst.data.dataset import read_dataset
 from pst.data.lerobot import LeRobotFormatError, export_lerobot, import_lerobot
 
 from tests.data.test_lerobot import _assert_same
 from tests.data.test_lerobot_refusals import _dataset
+from tests.fuzzing import DAMAGE, damaged, fuzz_settings
 
-# As in tests/test_native_fuzz.py: libcst's import warning must not turn a fuzz failure
-# into an INTERNALERROR under warnings-as-errors.
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore", DeprecationWarning)
-    try:
-        import hypothesis.extra._patching  # noqa: F401
-    except ImportError:
-        pass
-
-FAST = settings(
-    max_examples=200, derandomize=True, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
-SLOW = settings(max_examples=3000, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST, SLOW = fuzz_settings(200)
 FILES = ("data/chunk-000/file-000.parquet", "meta/episodes/chunk-000/file-000.parquet", "meta/tasks.parquet")
 
 
@@ -57,33 +44,9 @@ def export(tmp_path_factory) -> _Export:
     return _Export(tmp_path_factory.mktemp("lerobot"))
 
 
-DAMAGE = st.one_of(
-    st.tuples(st.just("cut"), st.integers(0, 2**32)),
-    st.tuples(st.just("append"), st.binary(min_size=1, max_size=64)),
-    st.tuples(
-        st.just("flip"),
-        st.lists(st.tuples(st.integers(0, 2**32), st.integers(1, 255)), min_size=1, max_size=4),
-    ),
-)
-"""How to damage a file: cut it at a byte, append bytes, or XOR one to four bytes (positions
-taken modulo the file's length)."""
-
-
-def _damage(data: bytes, damage) -> bytes:
-    kind, arg = damage
-    if kind == "cut":
-        return data[: arg % len(data)]
-    if kind == "append":
-        return data + arg
-    out = bytearray(data)
-    for at, mask in dict(arg).items():
-        out[at % len(data)] ^= mask
-    return bytes(out)
-
-
 def _example(export: _Export, name: str, damage) -> None:
     path = export.folder / name
-    path.write_bytes(_damage(export.intact[name], damage))
+    path.write_bytes(damaged(export.intact[name], damage))
     try:
         got = import_lerobot(export.folder)
     except LeRobotFormatError as err:

@@ -9,30 +9,17 @@ marker runs many more, randomly (`pytest -m slow tests/data/test_rosbag_fuzz.py`
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from pst.data.rosbag import import_rosbag
 
 from tests.data.test_rosbag import SPEC, write_bag
 from tests.data.test_rosbag_damaged import _records, _with_data_crc
+from tests.fuzzing import DAMAGE, damaged, fuzz_settings
 
-# As in tests/test_native_fuzz.py: libcst's import warning must not turn a fuzz failure
-# into an INTERNALERROR under warnings-as-errors.
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore", DeprecationWarning)
-    try:
-        import hypothesis.extra._patching  # noqa: F401
-    except ImportError:
-        pass
-
-FAST = settings(
-    max_examples=300, derandomize=True, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
-SLOW = settings(max_examples=3000, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST, SLOW = fuzz_settings(300)
 
 
 class _Bags:
@@ -54,30 +41,6 @@ def bags(tmp_path_factory) -> _Bags:
     return _Bags(tmp_path_factory.mktemp("bags"))
 
 
-DAMAGE = st.one_of(
-    st.tuples(st.just("cut"), st.integers(0, 2**32)),
-    st.tuples(st.just("append"), st.binary(min_size=1, max_size=64)),
-    st.tuples(
-        st.just("flip"),
-        st.lists(st.tuples(st.integers(0, 2**32), st.integers(1, 255)), min_size=1, max_size=4),
-    ),
-)
-"""How to damage a bag: cut it at a byte, append bytes, or XOR one to four bytes (positions
-taken modulo the bag's length)."""
-
-
-def _damage(data: bytes, damage) -> bytes:
-    kind, arg = damage
-    if kind == "cut":
-        return data[: arg % len(data)]
-    if kind == "append":
-        return data + arg
-    out = bytearray(data)
-    for at, mask in dict(arg).items():
-        out[at % len(data)] ^= mask
-    return bytes(out)
-
-
 def _check(folder, bag: bytes, want, damaged: bytes) -> None:
     path = folder / "damaged.mcap"
     path.write_bytes(damaged)
@@ -95,7 +58,7 @@ def _check(folder, bag: bytes, want, damaged: bytes) -> None:
 
 def _example(bags, with_data_crc: bool, damage) -> None:
     bag, want = bags.variants[with_data_crc]
-    _check(bags.folder, bag, want, _damage(bag, damage))
+    _check(bags.folder, bag, want, damaged(bag, damage))
 
 
 @FAST

@@ -17,28 +17,18 @@ from __future__ import annotations
 
 import json
 import socket
-import warnings
 
 import pytest
 import torch
 import zmq
-from hypothesis import HealthCheck, event, given, settings
+from hypothesis import event, given
 from hypothesis import strategies as st
 from pst.deploy import MAX_ERROR_CHARS, MAX_REQUEST_BYTES, PolicyRunner
 
+from tests.fuzzing import fuzz_settings
 from tests.policy_server import running_server
 
-with warnings.catch_warnings():  # as in tests/test_native_fuzz.py: libcst's import warns
-    warnings.simplefilter("ignore", DeprecationWarning)
-    try:
-        import hypothesis.extra._patching  # noqa: F401
-    except ImportError:
-        pass
-
-FAST = settings(
-    max_examples=300, derandomize=True, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow]
-)
-SLOW = settings(max_examples=3000, database=None, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FAST, SLOW = fuzz_settings(300)
 REPLY_MS = 60_000
 """How long a request may wait for its reply: generous, the machine may be loaded."""
 
