@@ -262,6 +262,17 @@ def test_run_writes_results_report_and_figures(tmp_path):
     assert "P " in screen and "T2" in screen and "report.md" in screen
 
 
+def test_the_versions_recorded_are_those_the_run_started_with(tmp_path, monkeypatch):
+    """A commit made while a run trains must not be recorded as its code: results.json holds
+    the versions read when the invocation started."""
+    calls = iter(range(100))
+    monkeypatch.setattr("pst.run.job.versions", lambda: {"git": f"commit-{next(calls)}"})
+    cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0,))
+    results = run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
+    assert results["versions"] == {"git": "commit-0"}
+    assert next(calls) == 1  # read once
+
+
 def test_rerun_resumes_and_skips_finished_work(tmp_path, monkeypatch):
     cfg = tiny_config(tmp_path, spaces=("T1",), seeds=(0,))
     out = tmp_path / "run"

@@ -168,6 +168,9 @@ def run(
     if lam_choice is not None:
         log(f"lam: auto -> {lam_choice['lam']:g}: {lam_choice['rule']} (the task's λ: {lam_choice['task_lam']:g})")
     _check_resumable(run_dir, cfg)
+    # Read now, not when results.json is written: the code this invocation trains with is the
+    # code it imported at its start, and a commit made while it runs must not be recorded.
+    made_with = versions()
     if simulated:
         sets = load_or_make_eval_sets(run_dir / "eval_sets.npz", task, cfg.eval_id, cfg.eval_ood, cfg.eval_seed)
         ood_distance = np.asarray(task.ood_distance(sets.inits), dtype=np.float64)
@@ -203,7 +206,7 @@ def run(
     )
     timings["train_and_evaluate"] = time.perf_counter() - t0
     if not simulated:
-        return _trained_only(cfg, run_dir, task, checkpoints, lam_choice, command, timings, log)
+        return _trained_only(cfg, run_dir, task, checkpoints, lam_choice, command, made_with, timings, log)
 
     t0 = time.perf_counter()
     records = [r for _, _, seed, tag in jobs for r in json.loads(eval_path(tag, seed).read_text())["episodes"]]
@@ -211,7 +214,7 @@ def run(
         "command": command,
         "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
         "seeds": list(cfg.seeds),
-        "versions": versions(),
+        "versions": made_with,
         "eval_sets": {"file": "eval_sets.npz", "seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
         "dataset": str(dataset_path(cfg)),
         **({"lam_choice": lam_choice} if lam_choice is not None else {}),
@@ -235,6 +238,7 @@ def _trained_only(
     checkpoints: dict[tuple[str, int], Path],
     lam_choice: dict[str, Any] | None,
     command: str,
+    made_with: dict[str, str],
     timings: dict[str, float],
     log: Log,
 ) -> dict[str, Any]:
@@ -257,7 +261,7 @@ def _trained_only(
         "command": command,
         "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
         "seeds": list(cfg.seeds),
-        "versions": versions(),
+        "versions": made_with,
         "dataset": str(dataset_path(cfg)),
         **({"lam_choice": lam_choice} if lam_choice is not None else {}),
         "lam": task.spec.default_lam,

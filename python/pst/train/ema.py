@@ -36,7 +36,8 @@ class EMA:
         d = self.decay()
         # The same two operations per element as `ema_p.mul_(d).add_(p, alpha=1 - d)`, in one
         # call over all tensors instead of a Python loop over them.
-        averaged, trained = list(self.averaged.parameters()), [p.detach() for p in model.parameters()]
+        averaged: list[torch.Tensor] = list(self.averaged.parameters())
+        trained = [p.detach() for p in model.parameters()]
         torch._foreach_mul_(averaged, d)
         torch._foreach_add_(averaged, trained, alpha=1.0 - d)
         for ema_b, b in zip(self.averaged.buffers(), model.buffers()):
