@@ -16,6 +16,7 @@ rectangle, 1 on the OOD rectangle's edge (a Chebyshev distance scaled per side).
 from __future__ import annotations
 
 import abc
+import dataclasses
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -24,7 +25,7 @@ from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.tasks.base import DEMO_TAIL, BatchEnv, batched_expert_episodes
 from pst.tasks.regions import RectangleRegionsTask
-from pst.tasks.spec import PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
+from pst.tasks.spec import QUICK, PaperRecipe, QuickProfile, SpaceTemplate, TaskSpec
 
 if TYPE_CHECKING:
     from pst.transforms.problem_space import Frame
@@ -109,6 +110,8 @@ class PickPlaceTask(_MetaWorldTask):
                     epochs=5010, batch_size=256, seeds=5, policy={"chunk": 10, "attn_dropout": 0.3}
                 ),
             },
+            # 100 demonstrations are 7,775 steps, 61 steps an epoch at batch 128: 177 epochs.
+            quick={"diffusion": _diffusion_profile(epochs=177)},
         )
         self.id_low, self.id_high = pickplace.ID_LOW, pickplace.ID_HIGH
         self.ood_low, self.ood_high = pickplace.OOD_LOW, pickplace.OOD_HIGH
@@ -126,6 +129,14 @@ class PickPlaceTask(_MetaWorldTask):
         from pst.envs.metaworld.experts import pickplace_expert
 
         return pickplace_expert
+
+
+def _diffusion_profile(epochs: int) -> QuickProfile:
+    """The CPU recipe that learns on PushT (`QUICK`) at PushT's optimiser-step budget (~10,800
+    steps, so `epochs` follows from the task's demonstrated steps at batch 128), with the paper's
+    Meta-World chunk (T_A,p = 10; T_A,e = 8 as on PushT). Fixed by that rule before any
+    Meta-World DP was trained, as aloha-pusht's was."""
+    return dataclasses.replace(QUICK["diffusion"], epochs=epochs, policy={**QUICK["diffusion"].policy, "chunk": 10})
 
 
 class AssemblyTask(_MetaWorldTask):
@@ -165,6 +176,8 @@ class AssemblyTask(_MetaWorldTask):
                 # 2 s each on 2 cores (2 min per training, ~27 min for the job). 30 epochs are still
                 # 3600 optimiser steps, twice what the quick profile gives PickPlace (1860).
                 "mlp": QuickProfile(epochs=30, batch_size=256, seeds=3),
+                # 30,457 demonstrated steps, 238 steps an epoch at batch 128: 45 epochs.
+                "diffusion": _diffusion_profile(epochs=45),
             },
             # The reward is a score, 10 on success and below it a shaped 0-8: 10% of the rise to
             # success (a difference of 1 is an eighth of the shaped part's range).
