@@ -17,8 +17,9 @@ second job of the same kind.
   job, or a test run, does to the first). The ratio busy / idle is what a shared machine costs
   each schedule. The load average at the start and the end says how idle "idle" was.
 
-Run: `python benches/bench_time_to_quality.py [--epochs 2] [--steps 30] [--compile]` (about 3
-minutes on 2 idle cores; `--compile` adds each step through `torch.compile`, a lever measured).
+Run: `python benches/bench_time_to_quality.py [--epochs 2] [--steps 30] [--compile]
+[--no-trainings]` (about 3 minutes on 2 idle cores; `--compile` adds each step through
+`torch.compile`, a lever measured; `--no-trainings` stops after the steps).
 The CPU's model and ISA head the output: a time means nothing without them.
 """
 
@@ -136,6 +137,11 @@ def main() -> None:
     )
     ap.add_argument("--steps", type=int, default=30, help="training steps timed per policy (default: %(default)s)")
     ap.add_argument("--compile", action="store_true", help="also time each step through torch.compile")
+    ap.add_argument(
+        "--no-trainings",
+        action="store_true",
+        help="the matrix products and the steps only, not the main job's trainings",
+    )
     ap.add_argument("--load", type=Path, help=argparse.SUPPRESS)  # the second job: train until killed
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -187,6 +193,9 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
             _, compiled_s = step_cost(policy_type, args.steps, compiled=True)
             print(f"  {'':9s} torch.compile'd: {1e3 * compiled_s:6.1f} ms/step = {cpu_s / compiled_s:.2f}x eager")
 
+    if args.no_trainings:
+        print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
+        return
     new_workers = make_run_config("rust-pusht", "mlp").workers
     epochs = make_run_config("rust-pusht", "mlp").train.epochs
     e1, e2 = args.epochs, 2 * args.epochs
