@@ -285,54 +285,46 @@ mod tests {
 
     #[test]
     fn bad_parameters_and_scenes_are_named() {
-        let mut out = vec![0.0; 4];
         let one = Sensor {
             n_points: 1,
             ..SENSOR
         };
-        let err = sensor_clouds(
-            &Sensor {
-                n_points: 0,
-                ..SENSOR
-            },
-            &[0.0; 3],
-            &[0.0; 2],
-            &[0],
-            &mut [],
-        )
-        .unwrap_err();
-        assert!(err.to_string().starts_with("n_points:"), "{err}");
-        let err = sensor_clouds(
-            &Sensor {
-                dropout: 1.0,
-                ..one
-            },
-            &[0.0; 3],
-            &[0.0; 2],
-            &[0],
-            &mut out,
-        )
-        .unwrap_err();
-        assert!(err.to_string().starts_with("dropout:"), "{err}");
-        let err = sensor_clouds(
-            &Sensor {
-                noise: f64::NAN,
-                ..one
-            },
-            &[0.0; 3],
-            &[0.0; 2],
-            &[0],
-            &mut out,
-        )
-        .unwrap_err();
-        assert!(err.to_string().starts_with("noise:"), "{err}");
-        let err =
-            sensor_clouds(&one, &[0.0, f64::NAN, 0.0], &[0.0; 2], &[0], &mut out).unwrap_err();
-        assert_eq!(err.to_string(), "blocks: non-finite value at row 0");
-        let err = sensor_clouds(&one, &[0.0; 2], &[0.0; 2], &[0], &mut out).unwrap_err();
-        assert!(
-            err.to_string().starts_with("blocks: expected 1 rows of 3"),
-            "{err}"
-        );
+        let bad_sensors = [
+            (
+                Sensor {
+                    n_points: 0,
+                    ..SENSOR
+                },
+                "n_points:",
+            ),
+            (
+                Sensor {
+                    dropout: 1.0,
+                    ..one
+                },
+                "dropout:",
+            ),
+            (
+                Sensor {
+                    noise: f64::NAN,
+                    ..one
+                },
+                "noise:",
+            ),
+        ];
+        for (sensor, name) in bad_sensors {
+            let mut out = vec![0.0; 4 * sensor.n_points];
+            let err = sensor_clouds(&sensor, &[0.0; 3], &[0.0; 2], &[0], &mut out).unwrap_err();
+            assert!(err.to_string().starts_with(name), "{err}");
+        }
+        let mut out = vec![0.0; 4];
+        let bad_blocks: [(&[f64], &str); 2] = [
+            (&[0.0, f64::NAN, 0.0], "blocks: non-finite value at row 0"),
+            (&[0.0; 2], "blocks: expected 1 rows of 3"),
+        ];
+        for (blocks, message) in bad_blocks {
+            let err = sensor_clouds(&one, blocks, &[0.0; 2], &[0], &mut out).unwrap_err();
+            assert!(err.to_string().starts_with(message), "{err}");
+        }
     }
 }
