@@ -62,13 +62,13 @@ def gemm_rate(m: int, k: int, n: int, dtype: torch.dtype, threads: int, seconds:
     return 2 * m * k * n * reps / (clock() - t0) / 1e9
 
 
-def step_cost(policy_type: str, steps: int, compiled: bool = False, fused: bool = True) -> tuple[float, float]:
+def step_cost(policy_type: str, steps: int, compiled: bool = False, fused: bool = False) -> tuple[float, float]:
     """FLOPs of one training step of the default profile of `policy_type` on PushT, and its CPU
     seconds with one thread (median over `steps`; forward, backward, optimiser step and the EMA's
     update where the profile keeps one, as `pst.train.train` does); `compiled`:
     the network through `torch.compile` (its compilation not timed, its FLOPs not counted: 0);
-    `fused=False`: the policy's optimiser as it was before pst fused it (one Python loop over
-    the parameters, torch's CPU default), the "before" of the optimiser lever."""
+    `fused=True`: the policy's optimiser rebuilt with torch's fused kernel (one kernel over all
+    parameters, where the CPU's default is a Python loop over them), a lever measured."""
     from pst.policies import make_policy
     from torch.utils.flop_counter import FlopCounterMode
 
@@ -79,8 +79,8 @@ def step_cost(policy_type: str, steps: int, compiled: bool = False, fused: bool 
     torch.manual_seed(0)
     policy = make_policy(cfg.policy, space.input_dim, space.action_dim).train()
     opt = policy.make_optimizer()
-    if not fused:
-        opt = type(opt)([{**g, "fused": None, "foreach": False} for g in opt.param_groups])
+    if fused:
+        opt = type(opt)([{**g, "fused": True, "foreach": None} for g in opt.param_groups])
     ema = EMA(policy, cfg.policy.ema_power, cfg.policy.ema_max_decay) if cfg.policy.ema else None
     x = torch.randn(cfg.batch_size, space.input_dim)
     y = torch.randn(cfg.batch_size, space.chunk, space.action_dim)
@@ -184,10 +184,10 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
             f"  {policy_type:9s} {flops / 1e9:5.2f} GFLOP/step, {1e3 * cpu_s:6.1f} ms/step = {flops / cpu_s / 1e9:5.1f} GFLOP/s, "
             f"{100 * flops / cpu_s / 1e9 / peak:3.0f}% of the 1-thread fp32 rate at the MLP's layer shape"
         )
-        _, looped_s = step_cost(policy_type, args.steps, fused=False)
+        _, fused_s = step_cost(policy_type, args.steps, fused=True)
         print(
-            f"  {'':9s} before (per-parameter optimiser loop): {1e3 * looped_s:6.1f} ms/step = "
-            f"{100 * flops / looped_s / 1e9 / peak:3.0f}% of the rate; fused {looped_s / cpu_s:.2f}x faster"
+            f"  {'':9s} fused optimiser:   {1e3 * fused_s:6.1f} ms/step = {100 * flops / fused_s / 1e9 / peak:3.0f}%"
+            f" of the rate, {cpu_s / fused_s:.2f}x the default's speed"
         )
         if args.compile:
             _, compiled_s = step_cost(policy_type, args.steps, compiled=True)

@@ -93,5 +93,4 @@ class DiffusionPolicy(PolicyNetwork):
             ids = {id(p) for p in linear}
             groups[0]["params"] = list(groups[0]["params"]) + linear
             groups[1]["params"] = list(groups[1]["params"]) + [p for p in self.encoder.parameters() if id(p) not in ids]
-        # fused: one kernel over all parameters (as the MLP's; docs/BENCHMARKS.md).
-        return torch.optim.AdamW(groups, lr=self.config.lr, betas=self.config.betas, fused=True)
+        return torch.optim.AdamW(groups, lr=self.config.lr, betas=self.config.betas)

@@ -48,6 +48,4 @@ class MLPPolicy(PolicyNetwork):
         return self._predict(x)
 
     def make_optimizer(self) -> torch.optim.Optimizer:
-        # fused: one kernel over all parameters; on a CPU the per-parameter loop took 4.5 of a
-        # step's ~35 ms, the fused one 0.8 (docs/BENCHMARKS.md, "Time to a trained policy").
-        return torch.optim.Adam(self.parameters(), lr=self.config.lr, weight_decay=self.config.weight_decay, fused=True)
+        return torch.optim.Adam(self.parameters(), lr=self.config.lr, weight_decay=self.config.weight_decay)
