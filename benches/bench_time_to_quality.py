@@ -184,17 +184,21 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
             f"  {policy_type:9s} {flops / 1e9:5.2f} GFLOP/step, {1e3 * cpu_s:6.1f} ms/step = {flops / cpu_s / 1e9:5.1f} GFLOP/s, "
             f"{100 * flops / cpu_s / 1e9 / peak:3.0f}% of the 1-thread fp32 rate at the MLP's layer shape"
         )
-        _, fused_s = step_cost(policy_type, args.steps, fused=True)
-        print(
-            f"  {'':9s} fused optimiser:   {1e3 * fused_s:6.1f} ms/step = {100 * flops / fused_s / 1e9 / peak:3.0f}%"
-            f" of the rate, {cpu_s / fused_s:.2f}x the default's speed"
-        )
+        try:
+            _, fused_s = step_cost(policy_type, args.steps, fused=True)
+        except RuntimeError as err:  # torch < 2.4 has no fused Adam on the CPU
+            print(f"  {'':9s} fused optimiser: not available ({err})")
+        else:
+            print(
+                f"  {'':9s} fused optimiser:   {1e3 * fused_s:6.1f} ms/step = {100 * flops / fused_s / 1e9 / peak:3.0f}%"
+                f" of the rate, {cpu_s / fused_s:.2f}x the default's speed"
+            )
         if args.compile:
             _, compiled_s = step_cost(policy_type, args.steps, compiled=True)
             print(f"  {'':9s} torch.compile'd: {1e3 * compiled_s:6.1f} ms/step = {cpu_s / compiled_s:.2f}x eager")
 
     if args.no_trainings:
-        print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
+        print(f"\n  load average at the end: {os.getloadavg()[0]:.1f}")
         return
     new_workers = make_run_config("rust-pusht", "mlp").workers
     epochs = make_run_config("rust-pusht", "mlp").train.epochs

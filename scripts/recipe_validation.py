@@ -57,18 +57,21 @@ def compare(base: dict[str, Any], cand: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def _finished_base(path: Path, args: argparse.Namespace) -> dict[str, Any]:
-    """The results of a finished base run at `path`, refused unless it is this comparison's
-    task, policy class and validation starts."""
+_SAME = ("env", "policy", "eval_seed", "eval_id", "eval_ood", "seeds", "demos", "demo_seed")
+"""What a finished base run must share with the candidate to be compared with it."""
+
+
+def _finished_base(path: Path, candidate: dict[str, Any]) -> dict[str, Any]:
+    """The results of a finished base run at `path`, refused unless its task, policy class,
+    starts, seeds and demonstrations are the `candidate` configuration's (`RunConfig.to_dict`)."""
     results = path / "results.json"
     if not results.is_file():
         raise SystemExit(f"--base: {results} does not exist (a finished run directory holds one)")
     base = json.loads(results.read_text())
-    seen = (base["config"]["env"], base["config"]["policy"], base["config"]["eval_seed"])
-    if seen != (args.env, args.policy, args.starts_seed):
-        raise SystemExit(
-            f"--base: {path} is env, policy, starts seed = {seen}, " f"not {(args.env, args.policy, args.starts_seed)}"
-        )
+    differ = {k: (base["config"].get(k), candidate[k]) for k in _SAME if base["config"].get(k) != candidate[k]}
+    if differ:
+        shown = ", ".join(f"{k} {b!r} (candidate: {c!r})" for k, (b, c) in differ.items())
+        raise SystemExit(f"--base: {path} is another comparison's run: {shown}")
     return base
 
 
@@ -85,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--epochs", type=int, help="the candidate's epochs (default: the profile's)")
     p.add_argument("--base", type=Path, help="a finished base run directory to compare with, instead of running one")
     p.add_argument(
-        "--lr-schedule", choices=("constant", "cosine"), help="the candidate's schedule (default: the base's)"
+        "--lr-schedule", choices=("constant", "cosine"), help="the candidate's schedule (default: the profile's)"
     )
     p.add_argument("--starts-seed", type=int, default=VALIDATION_SEED, help="validation starts' seed (not 1000)")
     p.add_argument("--workers", type=int, help="trainings at once (default: the profile's)")
@@ -93,6 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     check_not_eval_seed(args.starts_seed, "--starts-seed")
+    if args.base is None and args.epochs is None and args.lr_schedule is None:
+        p.error(
+            "nothing to compare: give the candidate's --epochs or --lr-schedule, or --base (today's code against a finished run)"
+        )
 
     common = {
         "env": args.env,
@@ -101,7 +108,13 @@ def main(argv: list[str] | None = None) -> int:
         "data_dir": args.data_dir,
         "workers": args.workers,
     }
-    base = _run(args.out / "base", **common) if args.base is None else _finished_base(args.base, args)
+    if args.base is not None:
+        from pst.run.config import make_run_config
+
+        candidate_cfg = json.loads(json.dumps(make_run_config(**common).to_dict()))
+        base = _finished_base(args.base, candidate_cfg)
+    else:
+        base = _run(args.out / "base", **common)
     train_cfg = paper_config(args.policy, get_task(args.env))
     if args.lr_schedule is not None:
         train_cfg = dataclasses.replace(
@@ -134,7 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         "rows": rows,
         "holds": all(r["holds"] for r in rows),
         "train_and_evaluate_s": train_s,
-        "cpu": base["versions"].get("cpu"),
+        "cpu": {"base": base["versions"].get("cpu"), "candidate": cand["versions"].get("cpu")},
     }
     write_json_atomic(args.out / "comparison.json", json.loads(json.dumps(payload)))
     print("holds" if payload["holds"] else "does NOT hold", f"(train+evaluate wall s: {train_s})")

@@ -6,7 +6,9 @@ use std::process::Command;
 
 fn git(args: &[&str]) -> Option<String> {
     let dir = std::env::var("CARGO_MANIFEST_DIR").ok()?;
+    // --no-optional-locks: `git status` must not rewrite the index this script watches.
     let out = Command::new("git")
+        .arg("--no-optional-locks")
         .args(args)
         .current_dir(dir)
         .output()
@@ -17,7 +19,10 @@ fn git(args: &[&str]) -> Option<String> {
 }
 
 fn main() {
-    let commit = match git(&["rev-parse", "HEAD"]) {
+    // Only a checkout of pst counts: a copy of these sources unpacked inside another
+    // repository must not record that repository's commit (as provenance.py checks too).
+    let tracked = git(&["ls-files", "--error-unmatch", "build.rs"]).is_some();
+    let commit = match git(&["rev-parse", "HEAD"]).filter(|_| tracked) {
         Some(head) => {
             let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
                 .is_some_and(|s| !s.is_empty());
@@ -26,12 +31,20 @@ fn main() {
         None => "unknown".to_owned(),
     };
     println!("cargo:rustc-env=PST_BUILD_COMMIT={commit}");
-    // Built again when HEAD moves (logs/HEAD: every commit and checkout) or the index changes.
-    if let Some(dir) = git(&["rev-parse", "--absolute-git-dir"]) {
-        for file in ["HEAD", "logs/HEAD", "index"] {
-            println!("cargo:rerun-if-changed={dir}/{file}");
+    // Built again when HEAD moves (logs/HEAD: every commit and checkout), the index changes,
+    // or any source below python/ or crates/ does (an unstaged edit makes the build dirty).
+    match (
+        git(&["rev-parse", "--absolute-git-dir"]),
+        git(&["rev-parse", "--show-toplevel"]),
+    ) {
+        (Some(dir), Some(top)) if tracked => {
+            for file in ["HEAD", "logs/HEAD", "index"] {
+                println!("cargo:rerun-if-changed={dir}/{file}");
+            }
+            for sources in ["python", "crates"] {
+                println!("cargo:rerun-if-changed={top}/{sources}");
+            }
         }
-    } else {
-        println!("cargo:rerun-if-changed=build.rs");
+        _ => println!("cargo:rerun-if-changed=build.rs"),
     }
 }

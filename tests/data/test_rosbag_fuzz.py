@@ -41,9 +41,9 @@ def bags(tmp_path_factory) -> _Bags:
     return _Bags(tmp_path_factory.mktemp("bags"))
 
 
-def _check(folder, bag: bytes, want, damaged: bytes) -> None:
+def _check(folder, bag: bytes, want, data: bytes) -> None:
     path = folder / "damaged.mcap"
-    path.write_bytes(damaged)
+    path.write_bytes(data)
     try:
         got = import_rosbag(path, SPEC).episodes
     except ValueError as err:

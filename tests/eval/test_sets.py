@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -92,12 +93,14 @@ def test_lambda_validation_refuses_runs_scored_on_the_evaluation_starts(tmp_path
 def test_recipe_validation_refuses_a_base_scored_on_other_starts(tmp_path):
     """`--base` compares today's code with a finished run: a run scored on the evaluation
     starts (or another task's) is refused, naming the argument."""
-    (tmp_path / "results.json").write_text(
-        json.dumps({"config": {"env": "rust-pusht", "policy": "mlp", "eval_seed": EVAL_SEED}})
-    )
+    from pst.run.config import make_run_config
+
+    config = json.loads(json.dumps(make_run_config("rust-pusht", "mlp", eval_seed=VALIDATION_SEED).to_dict()))
     recipe_validation = _script("recipe_validation")
-    with pytest.raises(SystemExit, match=r"--base: .* starts seed = \('rust-pusht', 'mlp', 1000\)"):
-        recipe_validation.main(["--base", str(tmp_path), "--out", str(tmp_path / "out")])
+    for changed, shown in (({"eval_seed": EVAL_SEED}, "eval_seed 1000"), ({"seeds": [0, 1]}, "seeds [0, 1]")):
+        (tmp_path / "results.json").write_text(json.dumps({"config": {**config, **changed}}))
+        with pytest.raises(SystemExit, match=rf"--base: .* another comparison's run: {re.escape(shown)}"):
+            recipe_validation.main(["--base", str(tmp_path), "--out", str(tmp_path / "out")])
     with pytest.raises(SystemExit, match=r"--base: .*results.json does not exist"):
         recipe_validation.main(["--base", str(tmp_path / "none"), "--out", str(tmp_path / "out")])
 

@@ -264,13 +264,23 @@ def test_run_writes_results_report_and_figures(tmp_path):
 
 def test_the_versions_recorded_are_those_the_run_started_with(tmp_path, monkeypatch):
     """A commit made while a run trains must not be recorded as its code: results.json holds
-    the versions read when the invocation started."""
-    calls = iter(range(100))
-    monkeypatch.setattr("pst.run.job.versions", lambda: {"git": f"commit-{next(calls)}"})
+    the versions read before the trainings, not after them."""
+    import pst.run.job
+
+    checkout = {"git": "the commit the run started on"}
+    trained = pst.run.job.train_all
+
+    def train_all_then_commit(*args, **kwargs):
+        out = trained(*args, **kwargs)
+        checkout["git"] = "a commit made while it trained"
+        return out
+
+    monkeypatch.setattr(pst.run.job, "versions", lambda: dict(checkout))
+    monkeypatch.setattr(pst.run.job, "train_all", train_all_then_commit)
     cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0,))
     results = run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
-    assert results["versions"] == {"git": "commit-0"}
-    assert next(calls) == 1  # read once
+    assert checkout["git"] == "a commit made while it trained"
+    assert results["versions"] == {"git": "the commit the run started on"}
 
 
 def test_rerun_resumes_and_skips_finished_work(tmp_path, monkeypatch):
@@ -457,9 +467,12 @@ def test_an_installed_wheel_records_the_commit_its_extension_was_built_from(monk
 
     repo = Path(__file__).resolve().parents[2]
     built = pst._native.__build_commit__
-    assert built.removesuffix("+dirty") and all(c in "0123456789abcdef" for c in built.removesuffix("+dirty"))
-    log = subprocess.run(["git", "-C", str(repo), "log", "--format=%H"], capture_output=True, text=True, check=True)
-    assert built.removesuffix("+dirty") in log.stdout.split()  # a commit of this repository
+    if built == "unknown":
+        pytest.skip("the extension was built without git (from an sdist or a tree outside a checkout)")
+    commit = built.removesuffix("+dirty")
+    assert len(commit) == 40 and all(c in "0123456789abcdef" for c in commit), built
+    # A commit object of this repository (an amend or a rebase since the build keeps it).
+    subprocess.run(["git", "-C", str(repo), "cat-file", "-e", f"{commit}^{{commit}}"], check=True)
 
     def no_git(*args, **kwargs):
         raise subprocess.CalledProcessError(128, args[0])

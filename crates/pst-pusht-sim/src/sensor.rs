@@ -318,13 +318,13 @@ mod tests {
             assert!(err.to_string().starts_with(name), "{err}");
         }
         let mut out = vec![0.0; 4];
-        let bad_blocks: [(&[f64], &str); 2] = [
-            (&[0.0, f64::NAN, 0.0], "blocks: non-finite value at row 0"),
-            (&[0.0; 2], "blocks: expected 1 rows of 3"),
-        ];
-        for (blocks, message) in bad_blocks {
-            let err = sensor_clouds(&one, blocks, &[0.0; 2], &[0], &mut out).unwrap_err();
-            assert!(err.to_string().starts_with(message), "{err}");
-        }
+        let err =
+            sensor_clouds(&one, &[0.0, f64::NAN, 0.0], &[0.0; 2], &[0], &mut out).unwrap_err();
+        assert_eq!(err.to_string(), "blocks: non-finite value at row 0");
+        let err = sensor_clouds(&one, &[0.0; 2], &[0.0; 2], &[0], &mut out).unwrap_err();
+        assert!(
+            err.to_string().starts_with("blocks: expected 1 rows of 3"),
+            "{err}"
+        );
     }
 }

@@ -43,5 +43,7 @@ def git_commit() -> str:
             return f"{COMMIT} (archive)"
         from pst import _native
 
-        return "unknown" if _native.__build_commit__ == "unknown" else f"{_native.__build_commit__} (built)"
+        # An extension built before it recorded its commit has no __build_commit__.
+        built = getattr(_native, "__build_commit__", "unknown")
+        return "unknown" if built == "unknown" else f"{built} (built)"
     return commit + ("+dirty" if dirty else "")

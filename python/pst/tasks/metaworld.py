@@ -75,6 +75,14 @@ class _MetaWorldTask(RectangleRegionsTask):
         return batched_expert_episodes(self, self._expert(), self._check_inits(inits), seed)
 
 
+def _diffusion_profile(epochs: int) -> QuickProfile:
+    """The CPU recipe that learns on PushT (`QUICK`) at PushT's optimiser-step budget (~10,800
+    steps, so `epochs` follows from the task's demonstrated steps at batch 128), with the paper's
+    Meta-World chunk (T_A,p = 10; T_A,e = 8 as on PushT). Fixed by that rule before any
+    Meta-World DP was trained, as aloha-pusht's was."""
+    return dataclasses.replace(QUICK["diffusion"], epochs=epochs, policy={**QUICK["diffusion"].policy, "chunk": 10})
+
+
 class PickPlaceTask(_MetaWorldTask):
     """`metaworld-pickplace`: bring the cube to the fixed goal 20 cm above the table."""
 
@@ -131,12 +139,6 @@ class PickPlaceTask(_MetaWorldTask):
         return pickplace_expert
 
 
-def _diffusion_profile(epochs: int) -> QuickProfile:
-    """The CPU recipe that learns on PushT (`QUICK`) at PushT's optimiser-step budget (~10,800
-    steps, so `epochs` follows from the task's demonstrated steps at batch 128), with the paper's
-    Meta-World chunk (T_A,p = 10; T_A,e = 8 as on PushT). Fixed by that rule before any
-    Meta-World DP was trained, as aloha-pusht's was."""
-    return dataclasses.replace(QUICK["diffusion"], epochs=epochs, policy={**QUICK["diffusion"].policy, "chunk": 10})
 
 
 class AssemblyTask(_MetaWorldTask):

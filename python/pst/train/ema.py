@@ -34,8 +34,8 @@ class EMA:
     @torch.no_grad()
     def update(self, model: nn.Module) -> None:
         d = self.decay()
-        # The same two operations per element as `ema_p.mul_(d).add_(p, alpha=1 - d)`, in one
-        # call over all tensors instead of a Python loop over them.
+        # `ema_p.mul_(d).add_(p, alpha=1 - d)` in one call over all tensors instead of a Python
+        # loop over them; bit-identical to that loop on float32 weights (tests/train/test_ema.py).
         averaged: list[torch.Tensor] = list(self.averaged.parameters())
         trained = [p.detach() for p in model.parameters()]
         torch._foreach_mul_(averaged, d)
