@@ -139,8 +139,6 @@ class PickPlaceTask(_MetaWorldTask):
         return pickplace_expert
 
 
-
-
 class AssemblyTask(_MetaWorldTask):
     """`metaworld-assembly`: pick the tool up by its handle and drop the ring over the peg."""
 
