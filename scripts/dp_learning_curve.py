@@ -11,6 +11,7 @@ the variants of a study are separate invocations with their own `--tag`, and
     python scripts/dp_learning_curve.py --tag L4-D128-b256-sample-lr1e-3 --layers 4 --width 128 \
         --batch 256 --prediction sample --lr 1e-3 --epochs 60 --eval-every 10 --log curve.jsonl
     python scripts/dp_learning_curve.py --plot curve.jsonl --out docs/figures/dp-learning-curve.png
+    python scripts/dp_learning_curve.py --table curve.jsonl
 """
 
 from __future__ import annotations
@@ -118,6 +119,24 @@ def train_and_log(args: argparse.Namespace) -> None:
     train(cfg, episodes, space, out, seed=args.seed, device="cpu", progress=False, on_epoch_end=on_epoch_end)
 
 
+def table(logs: list[Path]) -> None:
+    """One line per evaluation of every log: tag, epoch, steps, then ID and OOD success and mean
+    final reward (OOD where the log has it)."""
+    print(
+        f"{'tag':14s}{'epoch':>6s}{'steps':>7s}{'ID success':>12s}{'ID reward':>11s}{'OOD success':>13s}{'OOD reward':>12s}"
+    )
+    for log in logs:
+        for r in (json.loads(line) for line in log.read_text().splitlines() if line.strip()):
+            ood = (
+                f"{r['ood_success']:>13.3f}{r['ood_final_reward']:>12.1f}"
+                if "ood_success" in r
+                else f"{'-':>13s}{'-':>12s}"
+            )
+            print(
+                f"{r['tag']:14s}{r['epoch']:>6d}{r['steps']:>7d}{r['id_success']:>12.2f}{r['id_final_reward']:>11.1f}{ood}"
+            )
+
+
 def plot(log: Path, out: Path) -> None:
     import matplotlib
 
@@ -154,6 +173,7 @@ def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--plot", type=Path, help="draw the curves of this log and exit")
+    ap.add_argument("--table", type=Path, nargs="+", help="print the evaluations of these logs as a table and exit")
     ap.add_argument("--out", type=Path, default=Path("dp-learning-curve.png"))
     ap.add_argument("--tag")
     ap.add_argument("--space", default="T2")
@@ -194,6 +214,9 @@ def main() -> None:
     ap.add_argument("--runs", default="runs/dp-curve")
     ap.add_argument("--log", type=Path, default=Path("runs/dp-curve/curve.jsonl"))
     args = ap.parse_args()
+    if args.table:
+        table(args.table)
+        return
     if args.plot:
         plot(args.plot, args.out)
         return
