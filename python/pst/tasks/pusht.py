@@ -102,10 +102,10 @@ class RustPushTTask(Task):
             # T2's had levelled off. One torch thread per training: a step of this MLP gains almost
             # nothing from a second thread (38.8 ms of CPU a step with one, 1.65-1.8 s an epoch of
             # wall with two, on an AVX2 EPYC), and a two-thread step stalls whenever anything else
-            # takes a core (docs/BENCHMARKS.md, "Time to a trained policy"). Three at once, as the
-            # DP's: the 9 trainings are 3 rounds that keep both cores busy to the end, where two at
-            # once leave the ninth alone on one core.
-            "mlp": QuickProfile(epochs=90, batch_size=256, seeds=3, workers=3),
+            # takes a core (docs/BENCHMARKS.md, "Time to a trained policy"). Two at once: three (as
+            # the DP's, so that the ninth does not train alone) made the whole job 857 s against
+            # 803 s on a fresh clone on 2 idle AVX2 cores (three processes time-share two cores).
+            "mlp": QuickProfile(epochs=90, batch_size=256, seeds=3, workers=2),
         },
     )
 
