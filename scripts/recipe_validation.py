@@ -25,14 +25,16 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from pst.run.config import RunConfig
 
 
-def _run(out: Path, **overrides: Any) -> dict[str, Any]:
-    from pst.run.config import make_run_config
+def _run(out: Path, cfg: RunConfig) -> dict[str, Any]:
     from pst.run.job import run
 
-    return run(make_run_config(**overrides), out, command=" ".join(sys.argv), report=False)
+    return run(cfg, out, command=" ".join(sys.argv), report=False)
 
 
 def compare(base: dict[str, Any], cand: dict[str, Any]) -> list[dict[str, Any]]:
@@ -79,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     from pst.eval.sets import VALIDATION_SEED, check_not_eval_seed
     from pst.fileio import write_json_atomic
     from pst.policies.config import POLICIES
+    from pst.run.config import make_run_config
     from pst.tasks import get_task
     from pst.train.config import paper_config
 
@@ -108,19 +111,17 @@ def main(argv: list[str] | None = None) -> int:
         "data_dir": args.data_dir,
         "workers": args.workers,
     }
-    if args.base is not None:
-        from pst.run.config import make_run_config
-
-        candidate_cfg = json.loads(json.dumps(make_run_config(**common).to_dict()))
-        base = _finished_base(args.base, candidate_cfg)
-    else:
-        base = _run(args.out / "base", **common)
     train_cfg = paper_config(args.policy, get_task(args.env))
     if args.lr_schedule is not None:
         train_cfg = dataclasses.replace(
             train_cfg, policy=dataclasses.replace(train_cfg.policy, lr_schedule=args.lr_schedule)
         )
-    cand = _run(args.out / "candidate", epochs=args.epochs, base=train_cfg, **common)
+    cand_cfg = make_run_config(epochs=args.epochs, base=train_cfg, **common)
+    if args.base is not None:
+        base = _finished_base(args.base, json.loads(json.dumps(cand_cfg.to_dict())))
+    else:
+        base = _run(args.out / "base", make_run_config(**common))
+    cand = _run(args.out / "candidate", cand_cfg)
 
     rows = compare(base, cand)
     base_epochs, base_sched = base["config"]["train"]["epochs"], base["config"]["train"]["policy"]["lr_schedule"]
