@@ -8,7 +8,9 @@ second job of the same kind.
   the MLP's layer shape (256 x 512 @ 512 x 512) and a large one, with one thread and with all.
 - **Training steps**: FLOPs per step of the default MLP (5 x 512, batch 256) and DP (4 x 64
   transformer, batch 128) counted by torch's `FlopCounterMode`; CPU ms per step with one thread;
-  their share of the one-thread matrix-product rate (how far from the machine's limit a step is).
+  their share of the one-thread matrix-product rate (how far from the machine's limit a step is);
+  then the levers measured on the same step: torch's fused optimiser, three seeds' networks as one
+  `vmap`ped ensemble (per network-step), and with `--compile` the step through `torch.compile`.
 - **The main job's trainings**: `pst.run.schedule.train_all` on PushT's 200 expert
   demonstrations, P / T1 / T2 x 3 seeds, at `--epochs` and twice that each (the profile's 90
   would take the whole job's time): the difference is the per-epoch cost without the fixed costs
@@ -26,6 +28,7 @@ The CPU's model and ISA head the output: a time means nothing without them.
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import signal
 import subprocess
@@ -62,14 +65,21 @@ def gemm_rate(m: int, k: int, n: int, dtype: torch.dtype, threads: int, seconds:
     return 2 * m * k * n * reps / (clock() - t0) / 1e9
 
 
-def step_cost(policy_type: str, steps: int, compiled: bool = False, fused: bool = False) -> tuple[float, float]:
+def step_cost(
+    policy_type: str, steps: int, compiled: bool = False, fused: bool = False, ensemble: int = 1
+) -> tuple[float, float]:
     """FLOPs of one training step of the default profile of `policy_type` on PushT, and its CPU
     seconds with one thread (median over `steps`; forward, backward, optimiser step and the EMA's
     update where the profile keeps one, as `pst.train.train` does); `compiled`:
     the network through `torch.compile` (its compilation not timed, its FLOPs not counted: 0);
     `fused=True`: the policy's optimiser rebuilt with torch's fused kernel (one kernel over all
-    parameters, where the CPU's default is a Python loop over them), a lever measured."""
+    parameters, where the CPU's default is a Python loop over them), a lever measured;
+    `ensemble=k`: k seeds' networks stacked (`torch.func.stack_module_state`) and stepped as one
+    through `vmap` (one batched product per layer, one optimiser and EMA over the stacked
+    tensors), its seconds divided by k: the batched-ensemble lever, measured (FLOPs: 0)."""
     from pst.policies import make_policy
+    from torch import nn
+    from torch.func import functional_call, stack_module_state, vmap
     from torch.utils.flop_counter import FlopCounterMode
 
     torch.set_num_threads(1)
@@ -77,27 +87,49 @@ def step_cost(policy_type: str, steps: int, compiled: bool = False, fused: bool 
     cfg = make_run_config("rust-pusht", policy_type, device="cpu").train
     space = task.problem_space("T1", None, cfg.policy.history, cfg.policy.chunk)
     torch.manual_seed(0)
-    policy = make_policy(cfg.policy, space.input_dim, space.action_dim).train()
+    policies = [make_policy(cfg.policy, space.input_dim, space.action_dim).train() for _ in range(ensemble)]
+    policy = policies[0]
     opt = policy.make_optimizer()
+    x = torch.randn(ensemble, cfg.batch_size, space.input_dim)
+    y = torch.randn(ensemble, cfg.batch_size, space.chunk, space.action_dim)
+    if ensemble > 1:
+        params, buffers = stack_module_state(policies)
+        stacked = nn.ParameterList(params.values())
+        template = copy.deepcopy(policy).to("meta")
+
+        def member_loss(
+            tensors: list[torch.Tensor], member_buffers: dict, xb: torch.Tensor, yb: torch.Tensor
+        ) -> torch.Tensor:
+            return functional_call(template, (dict(zip(params, tensors)), member_buffers), ({"x": xb, "y": yb},))[0]
+
+        ensemble_loss = vmap(member_loss, randomness="different")
+        # The first parameter group's settings over all stacked tensors: the same work a step.
+        policy, opt = stacked, type(opt)([{**opt.param_groups[0], "params": list(stacked.parameters())}])
+
+        def loss_of_batch() -> torch.Tensor:
+            return ensemble_loss(list(stacked), buffers, x, y).sum()
+    else:
+
+        def loss_of_batch() -> torch.Tensor:
+            return policy({"x": x[0], "y": y[0]})[0]
+
     if fused:
         opt = type(opt)([{**g, "fused": True, "foreach": None} for g in opt.param_groups])
     ema = EMA(policy, cfg.policy.ema_power, cfg.policy.ema_max_decay) if cfg.policy.ema else None
-    x = torch.randn(cfg.batch_size, space.input_dim)
-    y = torch.randn(cfg.batch_size, space.chunk, space.action_dim)
     counter = FlopCounterMode(display=False)
     if compiled:
         net = "model" if policy_type == "diffusion" else "net"
         setattr(policy, net, torch.compile(getattr(policy, net)))
 
     def step() -> None:
-        loss, _ = policy({"x": x, "y": y})
+        loss = loss_of_batch()
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         if ema is not None:
             ema.update(policy)
 
-    if compiled:
+    if compiled or ensemble > 1:
         for _ in range(3):  # compiles, then warms up
             step()
     else:
@@ -108,7 +140,7 @@ def step_cost(policy_type: str, steps: int, compiled: bool = False, fused: bool 
         t0 = time.process_time()
         step()
         times.append(time.process_time() - t0)
-    return counter.get_total_flops(), sorted(times)[len(times) // 2]
+    return counter.get_total_flops(), sorted(times)[len(times) // 2] / ensemble
 
 
 def main_job_trainings(epochs: int, workers: int, data_dir: Path, out: Path) -> float:
@@ -193,6 +225,11 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
                 f"  {'':9s} fused optimiser:   {1e3 * fused_s:6.1f} ms/step = {100 * flops / fused_s / 1e9 / peak:3.0f}%"
                 f" of the rate, {cpu_s / fused_s:.2f}x the default's speed"
             )
+        _, ensemble_s = step_cost(policy_type, args.steps, ensemble=3)
+        print(
+            f"  {'':9s} vmap ensemble of 3 seeds: {1e3 * ensemble_s:6.1f} ms per network-step ="
+            f" {cpu_s / ensemble_s:.2f}x the default's speed"
+        )
         if args.compile:
             _, compiled_s = step_cost(policy_type, args.steps, compiled=True)
             print(f"  {'':9s} torch.compile'd: {1e3 * compiled_s:6.1f} ms/step = {cpu_s / compiled_s:.2f}x eager")
