@@ -98,34 +98,55 @@ def plot_heatmaps_for(records: list[dict], task: Task, path: str | os.PathLike, 
     return plot_heatmaps(task, panels, path, title)
 
 
+def policy_task_grid(
+    experiments: list[Experiment],
+) -> tuple[list[str], list[tuple], dict[tuple[str, tuple], Experiment]]:
+    """The layout of the statistics and λ-ablation figures: rows the policy classes (MLP, then the
+    Diffusion Policy, then any other), columns the tasks and data (`Experiment.data_key`, in the
+    order given), and each cell's experiment, keyed `(policy, data_key)`: the first given for it.
+    A cell missing from the dict was not run."""
+    policies = [p for p in POLICY_NAMES if any(e.policy == p for e in experiments)]
+    policies += sorted({e.policy for e in experiments} - set(policies))
+    columns = list(dict.fromkeys(e.data_key for e in experiments))
+    cells: dict[tuple[str, tuple], Experiment] = {}
+    for e in experiments:
+        cells.setdefault((e.policy, e.data_key), e)
+    return policies, columns, cells
+
+
+def _grid_axes(plt, policies: list[str], columns: list[tuple], cells: dict, size: tuple[float, float]):
+    """A figure of one panel per (policy, column), titled by its data, its rows labelled by policy
+    class; a cell without an experiment says "not run"."""
+    fig, axes = plt.subplots(
+        len(policies), len(columns), figsize=(size[0] * len(columns), size[1] * len(policies)), squeeze=False,
+        layout="constrained",
+    )  # fmt: skip
+    labels = {e.data_key: e.data_label for e in cells.values()}
+    for i, policy in enumerate(policies):
+        for j, column in enumerate(columns):
+            ax = axes[i][j]
+            if i == 0:
+                ax.set_title(labels[column])
+            if (policy, column) not in cells:
+                ax.text(0.5, 0.5, "not run", ha="center", va="center", transform=ax.transAxes, color="0.5")
+                ax.set_xticks([])
+                ax.set_yticks([])
+    return fig, axes
+
+
 def plot_statistics(experiments: list[Experiment], path: str | os.PathLike) -> Path:
     """The paper's statistics figure: rows the policy classes, columns the tasks (and data), lines
     P, T1 and T2 (at each experiment's main λ): mean ± std of the final reward across seeds per
     OOD bin. Only experiments with `in_figure`; an empty panel says the runs are missing."""
-    plt = pyplot()
-    shown = [e for e in experiments if e.in_figure]
-    policies = [p for p in POLICY_NAMES if any(e.policy == p for e in shown)]
-    policies += sorted({e.policy for e in shown} - set(policies))
-    columns = list(dict.fromkeys(e.data_key for e in shown))
-    fig, axes = plt.subplots(
-        len(policies), len(columns), figsize=(4.0 * len(columns), 3.0 * len(policies)), squeeze=False,
-        layout="constrained",
-    )  # fmt: skip
+    policies, columns, cells = policy_task_grid([e for e in experiments if e.in_figure])
+    fig, axes = _grid_axes(pyplot(), policies, columns, cells, (4.0, 3.0))
     for i, policy in enumerate(policies):
         for j, column in enumerate(columns):
             ax = axes[i][j]
-            match = [e for e in shown if e.policy == policy and e.data_key == column]
-            if i == 0:
-                label = next(e.data_label for e in shown if e.data_key == column)
-                ax.set_title(label)
             if j == 0:
                 ax.set_ylabel(f"{POLICY_NAMES.get(policy, policy)}\nfinal reward")
-            if not match:
-                ax.text(0.5, 0.5, "not run", ha="center", va="center", transform=ax.transAxes, color="0.5")
-                ax.set_xticks([])
-                ax.set_yticks([])
+            if (e := cells.get((policy, column))) is None:
                 continue
-            e = match[0]
             chosen = {(sp, lam): (sp, SPACE_COLOURS.get(sp, "tab:gray")) for sp, lam in e.main_variants()}
             _draw_binned(ax, e.records, e.n_ood_bins, chosen)
             ax.text(
@@ -140,33 +161,46 @@ def plot_statistics(experiments: list[Experiment], path: str | os.PathLike) -> P
     return save_figure(fig, path)
 
 
+def ablated(experiments: list[Experiment]) -> list[Experiment]:
+    """The experiments that run T2 at two λ or more, the paper's grid's (`in_figure`) first, so
+    that a task and policy class ablated twice shows the grid's."""
+    return sorted((e for e in experiments if len(e.lams) >= 2), key=lambda e: not e.in_figure)
+
+
 def plot_lambda_ablations(experiments: list[Experiment], path: str | os.PathLike) -> Path | None:
-    """T2's ID and OOD mean final reward (± std across seeds) against λ, one panel per experiment
-    with T2 at two or more λ; T1's level (λ → ∞) as horizontal lines, the main λ dotted. None
-    when no experiment ablates λ."""
-    ablated = [e for e in experiments if len({r["lam"] for r in e.records if r["space"] == "T2"}) >= 2]
-    if not ablated:
+    """The paper's λ ablation: rows the policy classes (MLP above, DP below), columns the tasks
+    with T2 at two λ or more; T2's ID and OOD mean final reward (± std across seeds) against λ,
+    T1's level (λ → ∞) as horizontal lines, the main λ dotted; a task and class not ablated says
+    "not run". None when no experiment ablates λ."""
+    policies, columns, cells = policy_task_grid(ablated(experiments))
+    if not cells:
         return None
-    plt = pyplot()
-    fig, axes = plt.subplots(1, len(ablated), figsize=(5.0 * len(ablated), 3.6), squeeze=False, layout="constrained")
-    for ax, e in zip(axes[0], ablated):
-        lams = sorted({r["lam"] for r in e.records if r["space"] == "T2"})
-        for split, style in (("id", "-"), ("ood", "--")):
-            stats = [across_seeds(per_seed_means(select(e.records, "T2", lam, split), "final_reward")) for lam in lams]
-            mean = np.array([m for m, _ in stats])
-            std = np.nan_to_num(np.array([s for _, s in stats]))
-            ax.plot(lams, mean, style, marker="o", color=SPACE_COLOURS["T2"], label=f"T2 {split.upper()}")
-            ax.fill_between(lams, mean - std, mean + std, color=SPACE_COLOURS["T2"], alpha=0.15, linewidth=0)
-            t1 = e.per_seed("T1", None, split)
-            if t1 is not None:
-                ax.axhline(
-                    t1.mean(), color=SPACE_COLOURS["T1"], linestyle=style, linewidth=1, label=f"T1 {split.upper()}"
-                )
-        if e.main_lam is not None:
-            ax.axvline(e.main_lam, color="0.4", linestyle=":", linewidth=1)
-        ax.set_xlabel("λ")
-        ax.set_ylabel("final reward (mean ± std across seeds)")
-        ax.set_title(f"{e.label}, {len(e.seeds)} seeds")
-        ax.legend(fontsize=8)
-        ax.grid(alpha=0.3)
+    fig, axes = _grid_axes(pyplot(), policies, columns, cells, (5.0, 3.6))
+    for i, policy in enumerate(policies):
+        for j, column in enumerate(columns):
+            if (e := cells.get((policy, column))) is None:
+                continue
+            ax = axes[i][j]
+            for split, style in (("id", "-"), ("ood", "--")):
+                stats = [
+                    across_seeds(per_seed_means(select(e.records, "T2", lam, split), "final_reward")) for lam in e.lams
+                ]
+                mean = np.array([m for m, _ in stats])
+                std = np.nan_to_num(np.array([s for _, s in stats]))
+                ax.plot(e.lams, mean, style, marker="o", color=SPACE_COLOURS["T2"], label=f"T2 {split.upper()}")
+                ax.fill_between(e.lams, mean - std, mean + std, color=SPACE_COLOURS["T2"], alpha=0.15, linewidth=0)
+                t1 = e.per_seed("T1", None, split)
+                if t1 is not None:
+                    ax.axhline(
+                        t1.mean(), color=SPACE_COLOURS["T1"], linestyle=style, linewidth=1, label=f"T1 {split.upper()}"
+                    )
+            if e.main_lam is not None:
+                ax.axvline(e.main_lam, color="0.4", linestyle=":", linewidth=1)
+            ax.set_xlabel("λ")
+            ax.set_ylabel(f"{POLICY_NAMES.get(policy, policy)}\nfinal reward")
+            counts = sorted({len(per_seed_means(select(e.records, "T2", lam, None), "final_reward")) for lam in e.lams})
+            seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+            ax.legend(fontsize=8, title=f"{seeds} seeds per λ, {e.epochs} ep", title_fontsize=8)
+            ax.grid(alpha=0.3)
+    fig.suptitle("T2's final reward against λ, mean ± std across seeds", fontsize=10)
     return save_figure(fig, path)

@@ -363,7 +363,8 @@ def render_experiments(experiments: list[Experiment], names: dict[str, Any], cla
         parts += [
             f"![lambda_ablation]({names['lambda_ablation']})",
             "",
-            "T2's ID and OOD final reward against λ (mean ± std across seeds); T1's level as horizontal lines, "
+            "T2's ID and OOD final reward against λ (mean ± std across seeds); rows: the policy classes, "
+            "columns: the tasks (\"not run\" where a class's λ is not ablated); T1's level as horizontal lines, "
             "the main λ dotted.",
             "",
         ]
