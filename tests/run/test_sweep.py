@@ -262,6 +262,35 @@ def test_a_rerun_skips_finished_runs(pool_sweep, monkeypatch):
         _sweep(out, {"toy-reach": ReachTask()}, spec={**SPEC, "epochs": "3"}, workers=2)
 
 
+def test_a_published_sweep_holds_only_run_files_and_resumes_elsewhere(pool_sweep, monkeypatch, tmp_path):
+    """scripts/publish_sweep.py: docs/runs gets sweep.json and each finished run's results.json
+    and run_config.json, with the same records; copied back to a new --out, the same sweep skips
+    every run."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "scripts"))
+    try:
+        from publish_sweep import RUN_FILES, publish
+    finally:
+        sys.path.pop(0)
+    out = pool_sweep[0]
+    committed = tmp_path / "docs-runs" / "block"
+    finished = sorted(p.parent.name for p in out.glob("runs/*/results.json"))
+    assert set(_names("toy-reach")) < set(finished) < {p.name for p in out.glob("runs/*")}  # one run failed
+    assert publish(out, committed) == finished
+    files = {p.relative_to(committed).as_posix() for p in committed.rglob("*") if p.is_file()}
+    assert files == {"sweep.json"} | {f"runs/{n}/{f}" for n in finished for f in RUN_FILES}
+    assert _records(committed) == _records(out)
+    elsewhere = tmp_path / "elsewhere"
+    publish(committed, elsewhere)
+
+    def fail(*a, **k):
+        raise AssertionError("a finished run was started again")
+
+    monkeypatch.setattr(sweep, "_run_one", fail)
+    assert sorted(_sweep(elsewhere, {"toy-reach": ReachTask()}, spec=SPEC, report=False).skipped) == _names("toy-reach")
+    with pytest.raises(SystemExit, match="src: .* holds no sweep.json"):
+        publish(tmp_path / "nothing", tmp_path / "dest")
+
+
 # --- Ray ------------------------------------------------------------------------------------
 
 
