@@ -64,3 +64,21 @@ def test_a_tiny_points_run_trains_evaluates_acts_and_resumes(train_py):
     # The same command again finds everything done.
     _, again = train_py("rust-pusht", "--obs", "points", "--points", "16", "--ball", "crop")
     assert "mlp on rust-pusht" in again
+
+
+def test_auto_lam_on_clouds_does_not_depend_on_the_policys_history(tmp_path):
+    """λ from the demonstrated clouds is the same for the MLP (history 1) and the DP (history 2):
+    each step's cloud is measured on its own (the DP's run once failed here, asking a one-step
+    cloud for two steps)."""
+    from pst.run.job import resolve_lam
+
+    task = get_task("rust-pusht")
+    episodes = task.record_demos(2, 0, tmp_path / "demos.mcap")
+    lams = {}
+    for policy in ("mlp", "diffusion"):
+        cfg = make_run_config("rust-pusht", policy, obs="points", points=16)
+        assert cfg.lams == ("auto",)
+        resolved, record = resolve_lam(cfg, episodes, task)
+        assert record is not None and resolved.auto_lam == record["lam"] > 0
+        lams[policy] = resolved.auto_lam
+    assert lams["mlp"] == lams["diffusion"]

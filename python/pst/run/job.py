@@ -89,7 +89,9 @@ def resolve_lam(cfg: RunConfig, episodes: Sequence[Episode], task: Task) -> tupl
         # On clouds: the reach of each class's points (`cloud_distances`), not the objects' poses.
         from pst.transforms.point_clouds import PointCloudSpace, cloud_distances
 
-        space = cfg.space(task, "T1", None)
+        # One-step histories: the reach of each step's cloud, whatever the policy's history.
+        assert cfg.cloud is not None
+        space = task.point_cloud_space(task.problem_space("T1", None, 1, 1), cfg.cloud, cfg.ball)
         assert isinstance(space, PointCloudSpace)
         dist = cloud_distances(space, episodes)
     else:
