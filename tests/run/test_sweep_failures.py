@@ -134,6 +134,26 @@ def test_workers_die_with_their_killed_parent(tmp_path):
     assert not any(process_alive(p) for p in pids)
 
 
+def test_an_interrupt_stops_the_running_task_and_starts_no_other(tmp_path):
+    """Ctrl-C in the parent: the task running is stopped, not waited for, and the next one held
+    never starts (a worker survives its task's KeyboardInterrupt and would run it to the end)."""
+    from pst.run.pool import ProcessPool
+
+    with pytest.raises(KeyboardInterrupt):
+        with ProcessPool(1, 1) as pool:
+            for i in range(2):
+                pool.submit(say_pid_and_sleep, str(tmp_path), i)
+            deadline = time.monotonic() + 120
+            while not (tmp_path / "pid-0").exists() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            interrupted = time.monotonic()
+            raise KeyboardInterrupt
+    assert time.monotonic() - interrupted < 15
+    assert not process_alive(int((tmp_path / "pid-0").read_text()))
+    time.sleep(2)
+    assert not (tmp_path / "pid-1").exists()
+
+
 def say_pid_and_sleep(folder: str, i: int) -> None:
     Path(folder, f"pid-{i}").write_text(str(os.getpid()))
     time.sleep(600)

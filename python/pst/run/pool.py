@@ -183,12 +183,24 @@ class ProcessPool:
         out, self._inbox = self._inbox, []
         return out
 
-    def close(self) -> None:
-        """Wait for the running tasks, cancel those not started, and stop the workers."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+    def close(self, terminate: bool = False) -> None:
+        """Wait for the running tasks, cancel those not started, and stop the workers.
+        `terminate`: stop the running tasks too (Ctrl-C, or the caller failing), instead of waiting
+        for them; a task already handed to a worker cannot be cancelled, and a worker that takes
+        the interrupt goes on to the next task it holds. What they wrote is whole (every file is
+        written atomically), and a stopped run resumes from its last checkpoint."""
+        if not terminate:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            return
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        alive = [p for p in self._processes.values() if p.is_alive()]
+        for process in alive:
+            process.terminate()
+        for process in alive:
+            process.join(timeout=10)
 
     def __enter__(self) -> ProcessPool:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *_: object) -> None:
+        self.close(terminate=exc_type is not None)

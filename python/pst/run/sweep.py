@@ -241,7 +241,8 @@ class _Ray:
                 out.append((ref, None, err))
         return out
 
-    def close(self) -> None:
+    def close(self, terminate: bool = False) -> None:
+        # Ray's tasks belong to its cluster: a Ray this process started stops with it.
         pass
 
 
@@ -392,6 +393,7 @@ def _run(
     failed: list[str] = []
     for r, _ in todo:
         entries[r.name]["attempts"] = 0  # counted per invocation: a re-run tries a failed run twice again
+    interrupted = True  # until the loop ends by itself: then the pool waits, else it stops its workers
     try:
         pending = {submit(r, cfg): (r, cfg) for r, cfg in todo}
         save()
@@ -430,9 +432,10 @@ def _run(
                     count = len(skipped) + len(done) + len(failed)
                     write(f"[{count}/{len(runs)}] {r.name}: FAILED twice: {_one_line(err)}")
                 save()
+        interrupted = False
     finally:
         bar.close()
-        backend.close()
+        backend.close(terminate=interrupted)
         save()
     write(
         f"sweep: {len(done)} run(s) finished now, {len(skipped)} before, {len(failed)} failed"
