@@ -236,8 +236,10 @@ def test_a_damaged_results_json_is_named_and_the_run_runs_again(tmp_path, finish
     [
         ("--seeds", "0-100000000", "at most 10000 values"),
         ("--seeds", str(2**64), "a seed count in"),
-        ("--seeds", f"0,{2**64}", r"integers in \[0, 2\*\*64\)"),
-        ("--demo-seed", str(2**64), r"integers in \[0, 2\*\*64\)"),
+        # NumPy's global generator, which a training seed seeds, takes no more than 2**32 - 1.
+        ("--seeds", f"0,{2**32}", r"integers in \[0, 2\*\*32\)"),
+        ("--demo-seed", str(2**32), r"integers in \[0, 2\*\*32\)"),
+        ("--eval-seed", str(2**63), r"integers in \[0, 2\*\*32\)"),
         ("--eval-seed", "0-100000000", "at most 10000 values"),
     ],
 )
@@ -247,3 +249,14 @@ def test_seed_bounds_are_checked_before_anything_runs(tmp_path, capsys, flag, va
     key = flag.lstrip("-").replace("-", "_")
     assert err.startswith(f"pst: error: {key}: ") and re.search(message, err), err
     assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [({"seeds": (0, 2**32)}, "seeds"), ({"demo_seed": 2**32}, "demo_seed"), ({"eval_seed": -1}, "eval_seed")],
+)
+def test_make_run_config_refuses_seeds_numpy_cannot_take(kwargs, message):
+    from pst.run.config import make_run_config
+
+    with pytest.raises(ValueError, match=rf"^{message}: expected .*integers? in \[0, 2\*\*32\)"):
+        make_run_config("rust-pusht", **kwargs)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pst.run.config import SPACES
+from pst.run.config import SEED_LIMIT, SPACES
 from pst.transforms.locality import AUTO_LAM
 
 
@@ -23,27 +23,24 @@ class BadValue(argparse.ArgumentTypeError, ValueError):
     """An argument's value that does not parse; the message says what was expected."""
 
 
-SEED_LIMIT = 2**64
-"""Seeds are integers in [0, 2**64), as the Rust side takes them (a u64)."""
-
 MAX_VALUES = 10_000
 """The most values one list of seeds may hold: more is a typo (`0-100000000` took minutes to
 expand into a grid, or ran out of memory), and is refused before anything runs."""
 
 
 def seed_value(text: str) -> int:
-    """One seed: an integer in [0, 2**64), as the Rust side takes it."""
+    """One seed: an integer in [0, 2**32) (`pst.run.config.SEED_LIMIT`)."""
     try:
         value = int(text)
     except ValueError:
         raise BadValue(f"expected an integer, got {text!r}") from None
     if not 0 <= value < SEED_LIMIT:
-        raise BadValue(f"expected an integer in [0, 2**64), got {text}")
+        raise BadValue(f"expected an integer in [0, 2**32), got {text}")
     return value
 
 
 def integers(text: str) -> tuple[int, ...]:
-    """`3,5,9`, `0-7` (both ends included) or a mix: distinct seeds (integers in [0, 2**64)),
+    """`3,5,9`, `0-7` (both ends included) or a mix: distinct seeds (integers in [0, 2**32)),
     at most `MAX_VALUES` of them."""
     values: list[int] = []
     for part in (x.strip() for x in text.split(",") if x.strip()):
@@ -53,7 +50,7 @@ def integers(text: str) -> tuple[int, ...]:
         except ValueError:
             raise BadValue(f"expected integers or ranges like 0-7, got {text!r}") from None
         if not 0 <= bounds[0] <= bounds[1] < SEED_LIMIT:
-            raise BadValue(f"expected integers in [0, 2**64) and ranges low-high, got {text!r}")
+            raise BadValue(f"expected integers in [0, 2**32) and ranges low-high, got {text!r}")
         if bounds[1] - bounds[0] + 1 > MAX_VALUES - len(values):
             raise BadValue(f"expected at most {MAX_VALUES} values, got {text!r}")
         values += range(bounds[0], bounds[1] + 1)

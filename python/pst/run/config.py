@@ -31,6 +31,9 @@ OBS: tuple[Obs, ...] = get_args(Obs)
 SPACES: tuple[Kind, ...] = get_args(Kind)
 Lam = TypeVar("Lam", bound=float | str)
 DEVICES: tuple[Device, ...] = get_args(Device)
+SEED_LIMIT = 2**32
+"""Every seed of a run (training, demonstrations, evaluation starts) is an integer in [0, 2**32):
+a training seed seeds NumPy's global generator, which takes no more."""
 
 
 @dataclass(frozen=True)
@@ -232,11 +235,11 @@ def make_run_config(
     if epochs is not None:
         train = dataclasses.replace(train, epochs=epochs, checkpoint_every=min(train.checkpoint_every, epochs))
     seeds = tuple(int(s) for s in seeds) if seeds is not None else tuple(range(made.seeds))
-    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-        raise ValueError(f"seeds: expected distinct non-negative seeds, got {seeds}")
+    if not seeds or len(set(seeds)) != len(seeds) or not 0 <= min(seeds) <= max(seeds) < SEED_LIMIT:
+        raise ValueError(f"seeds: expected distinct integers in [0, 2**32), got {seeds}")
     for name, value in (("demo_seed", demo_seed), ("eval_seed", eval_seed)):
-        if value < 0:
-            raise ValueError(f"{name}: expected a non-negative integer, got {value}")
+        if not 0 <= value < SEED_LIMIT:
+            raise ValueError(f"{name}: expected an integer in [0, 2**32), got {value}")
     if data is not None and demo_seed != 0:
         raise ValueError("demo_seed: a --data run trains on its dataset; no demonstrations are collected")
     cfg = RunConfig(
