@@ -12,9 +12,24 @@ steps change (a model trained with 100 DDPM steps can be sampled with DDIM at fe
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
+from typing import get_args
+
+
+def parse_variants(text: str) -> list[tuple[str, int]]:
+    """`ddpm:100,ddim:8` as `[("ddpm", 100), ("ddim", 8)]`; a ValueError says what is wrong."""
+    from pst.policies.config import Sampler
+
+    variants = []
+    for spec in text.split(","):
+        sampler, sep, steps = spec.strip().partition(":")
+        if sampler not in get_args(Sampler) or not sep or not steps.isdigit() or int(steps) < 1:
+            raise ValueError(
+                f"--variants: expected sampler:steps with sampler in {get_args(Sampler)} and steps >= 1, got {spec!r}"
+            )
+        variants.append((sampler, int(steps)))
+    return variants
 
 
 def main() -> None:
@@ -36,12 +51,14 @@ def main() -> None:
     args = ap.parse_args()
     try:
         check_not_eval_seed(args.starts_seed, "--starts-seed")
+        variants = parse_variants(args.variants)
     except ValueError as e:
         ap.error(str(e))
 
     import torch
     from pst.eval.rollout import rollout
     from pst.eval.sets import make_validation_sets
+    from pst.fileio import write_json_atomic
     from pst.tasks import get_task
     from pst.train import Agent
 
@@ -50,17 +67,16 @@ def main() -> None:
     sets = make_validation_sets(task, args.n_id, args.n_ood, args.starts_seed)
     splits = sets.splits
     rows = []
-    for spec in args.variants.split(","):
-        sampler, steps = spec.split(":")
+    for sampler, steps in variants:
         agent = Agent.from_checkpoint(
-            args.checkpoint, device="cpu", seed=args.starts_seed, num_inference_steps=int(steps), sampler=sampler
+            args.checkpoint, device="cpu", seed=args.starts_seed, num_inference_steps=steps, sampler=sampler
         )
         env = task.make_batch_env(sets.inits)
         t0 = time.perf_counter()
         res = rollout(agent, env, task.spec.horizon, progress=True)
         wall = time.perf_counter() - t0
         env.close()
-        row = {"sampler": sampler, "steps": int(steps), "eval_s": wall, "threads": torch.get_num_threads()}
+        row = {"sampler": sampler, "steps": steps, "eval_s": wall, "threads": torch.get_num_threads()}
         for split in ("id", "ood"):
             m = splits == split
             row[split] = {
@@ -74,21 +90,10 @@ def main() -> None:
             f"OOD success {row['ood']['success']:.2f} reward {row['ood']['final_reward']:7.1f} | {wall:6.1f} s",
             flush=True,
         )
+        if args.out:  # after every variant, atomically: an interruption keeps the ones finished
+            table = {"checkpoint": str(args.checkpoint), "n_id": args.n_id, "n_ood": args.n_ood}
+            write_json_atomic(args.out, {**table, "starts_seed": args.starts_seed, "rows": rows})
     if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(
-            json.dumps(
-                {
-                    "checkpoint": str(args.checkpoint),
-                    "n_id": args.n_id,
-                    "n_ood": args.n_ood,
-                    "starts_seed": args.starts_seed,
-                    "rows": rows,
-                },
-                indent=1,
-            )
-            + "\n"
-        )
         print(f"wrote {args.out}")
 
 

@@ -59,8 +59,10 @@ def compare(base: dict[str, Any], cand: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-_SAME = ("env", "policy", "eval_seed", "eval_id", "eval_ood", "seeds", "demos", "demo_seed")
-"""What a finished base run must share with the candidate to be compared with it."""
+_SAME = ("env", "policy", "profile", "eval_seed", "eval_id", "eval_ood", "seeds", "demos", "demo_seed")
+_SAME += ("obs", "cloud", "ball")
+"""What a finished base run must share with the candidate to be compared with it (a state run's
+configuration has no `obs`, `cloud` or `ball`, as a base from before point clouds has none)."""
 
 
 def _finished_base(path: Path, candidate: dict[str, Any]) -> dict[str, Any]:
@@ -70,7 +72,7 @@ def _finished_base(path: Path, candidate: dict[str, Any]) -> dict[str, Any]:
     if not results.is_file():
         raise SystemExit(f"--base: {results} does not exist (a finished run directory holds one)")
     base = json.loads(results.read_text())
-    differ = {k: (base["config"].get(k), candidate[k]) for k in _SAME if base["config"].get(k) != candidate[k]}
+    differ = {k: (base["config"].get(k), candidate.get(k)) for k in _SAME if base["config"].get(k) != candidate.get(k)}
     if differ:
         shown = ", ".join(f"{k} {b!r} (candidate: {c!r})" for k, (b, c) in differ.items())
         raise SystemExit(f"--base: {path} is another comparison's run: {shown}")
@@ -98,7 +100,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data-dir", default="data")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
-    check_not_eval_seed(args.starts_seed, "--starts-seed")
+    try:
+        check_not_eval_seed(args.starts_seed, "--starts-seed")
+        task = get_task(args.env)
+    except ValueError as err:
+        p.error(str(err))
     if args.base is None and args.epochs is None and args.lr_schedule is None:
         p.error(
             "nothing to compare: give the candidate's --epochs or --lr-schedule, or --base (today's code against a finished run)"
@@ -111,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         "data_dir": args.data_dir,
         "workers": args.workers,
     }
-    train_cfg = paper_config(args.policy, get_task(args.env))
+    train_cfg = paper_config(args.policy, task)
     if args.lr_schedule is not None:
         train_cfg = dataclasses.replace(
             train_cfg, policy=dataclasses.replace(train_cfg.policy, lr_schedule=args.lr_schedule)

@@ -15,7 +15,8 @@ import pytest
 from pst.eval.sets import EVAL_SEED, VALIDATION_SEED, make_eval_sets, make_validation_sets
 from pst.tasks import TASK_NAMES, get_task
 
-SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPTS = ROOT / "scripts"
 # The scripts that choose a recipe, a sampler, an epoch budget or a λ rule.
 TUNING_SCRIPTS = ("dp_learning_curve.py", "dp_samplers.py", "validate_lambda.py")
 
@@ -56,6 +57,7 @@ def test_no_tuning_script_builds_evaluation_starts(script):
     [
         ("dp_learning_curve.py", ["--tag", "x", "--starts-seed", str(EVAL_SEED)]),
         ("dp_samplers.py", ["missing.pt", "--starts-seed", str(EVAL_SEED)]),
+        ("recipe_validation.py", ["--epochs", "3", "--out", "unused", "--starts-seed", str(EVAL_SEED)]),
     ],
 )
 def test_tuning_scripts_refuse_the_evaluation_seed(script, args):
@@ -92,12 +94,17 @@ def test_lambda_validation_refuses_runs_scored_on_the_evaluation_starts(tmp_path
 
 def test_recipe_validation_refuses_a_base_scored_on_other_starts(tmp_path):
     """`--base` compares today's code with a finished run: a run scored on the evaluation
-    starts (or another task's) is refused, naming the argument."""
+    starts (or another task's, observations' or profile's) is refused, naming the argument."""
     from pst.run.config import make_run_config
 
     config = json.loads(json.dumps(make_run_config("rust-pusht", "mlp", eval_seed=VALIDATION_SEED).to_dict()))
     recipe_validation = _script("recipe_validation")
-    for changed, shown in (({"eval_seed": EVAL_SEED}, "eval_seed 1000"), ({"seeds": [0, 1]}, "seeds [0, 1]")):
+    for changed, shown in (
+        ({"eval_seed": EVAL_SEED}, "eval_seed 1000"),
+        ({"seeds": [0, 1]}, "seeds [0, 1]"),
+        ({"obs": "points"}, "obs 'points'"),  # a cloud run against a state candidate
+        ({"profile": "paper"}, "profile 'paper'"),
+    ):
         (tmp_path / "results.json").write_text(json.dumps({"config": {**config, **changed}}))
         with pytest.raises(SystemExit, match=rf"--base: .* another comparison's run: {re.escape(shown)}"):
             recipe_validation.main(["--base", str(tmp_path), "--out", str(tmp_path / "out")])
@@ -116,3 +123,28 @@ def test_recipe_validation_holds_within_one_std_of_the_base():
 
     rows = recipe_validation.compare(results(-40.0, -60.0, 2.0), results(-42.0, -62.01, 9.0))
     assert [(r["split"], r["holds"]) for r in rows] == [("id", True), ("ood", False)]
+
+
+def test_choose_cloud_points_compares_runs_that_differ_only_in_points(tmp_path):
+    """The committed validation runs give the committed choice; a run that differs in more than
+    --points (here its epochs) is refused, naming what differs."""
+    script = [sys.executable, SCRIPTS / "choose_cloud_points.py"]
+    committed = [ROOT / "docs" / "validation" / "points-N" / n for n in ("N32", "N64", "N128")]
+    proc = subprocess.run([*script, *map(str, committed)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[-1] == (ROOT / "docs/validation/points-N/choice.txt").read_text().splitlines()[-1]
+    other = json.loads((committed[1] / "results.json").read_text())
+    other["config"]["epochs"] += 1
+    (tmp_path / "results.json").write_text(json.dumps(other))
+    proc = subprocess.run([*script, str(committed[0]), str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "differs from" in proc.stderr and "more than --points: epochs" in proc.stderr
+
+
+def test_dp_samplers_refuses_a_bad_variant_before_any_rollout():
+    proc = subprocess.run(
+        [sys.executable, SCRIPTS / "dp_samplers.py", "missing.pt", "--variants", "ddim:2,ddim"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "--variants: expected sampler:steps" in proc.stderr and "'ddim'" in proc.stderr
