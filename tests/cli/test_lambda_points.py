@@ -29,3 +29,6 @@ def test_lambda_on_clouds_refuses_bad_sensor_options(tmp_path, capsys):
     capsys.readouterr()
     assert main(["lambda", str(path), "--obs", "points", "--points", "0"]) == 2
     assert "n_points: expected an int >= 1" in capsys.readouterr().err
+    # Cloud options without --obs points: refused, as train.py refuses them, not the state λ.
+    assert main(["lambda", str(path), "--points", "32", "--noise", "5"]) == 2
+    assert "describe a point-cloud run (--obs points)" in capsys.readouterr().err

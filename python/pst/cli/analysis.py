@@ -81,16 +81,17 @@ def _run_lambda(args: argparse.Namespace) -> int:
         writable(args.plot)
     data = _demonstrations(args)
     m, layout = data.metadata, data.metadata.layout
-    if args.obs == "points":
+    if args.obs == "points" or (args.points, args.noise, args.dropout) != (None, None, None):
         from pst.run.config import make_run_config
         from pst.tasks import get_task
         from pst.transforms.point_clouds import PointCloudSpace, cloud_distances
 
         try:
-            cfg = make_run_config(m.task, obs="points", points=args.points, noise=args.noise, dropout=args.dropout)
+            # Refuses cloud options without --obs points, as train.py does.
+            cfg = make_run_config(m.task, obs=args.obs, points=args.points, noise=args.noise, dropout=args.dropout)
         except ValueError as err:
             raise UsageError(str(err)) from None
-        space = cfg.space(get_task(m.task), "T1", None)
+        space = cfg.sensor_space(get_task(m.task))
         assert isinstance(space, PointCloudSpace)
         dist = cloud_distances(space, data.episodes)
     else:

@@ -103,6 +103,13 @@ class RunConfig:
         assert self.cloud is not None  # make_run_config gives a points run its sensor
         return task.point_cloud_space(space, self.cloud, self.ball)
 
+    def sensor_space(self, task: Task) -> ProblemSpace:
+        """The run's sensor on `task` with one-step histories: each step's cloud on its own, what
+        λ on clouds is measured with (`pst.transforms.point_clouds.cloud_distances`), whatever
+        the policy's history."""
+        assert self.cloud is not None, "sensor_space: a state run has no sensor"
+        return task.point_cloud_space(task.problem_space("T1", None, 1, 1), self.cloud, self.ball)
+
     def jobs(self) -> list[tuple[Kind, float | None, int]]:
         """`(space, lam, seed)` of every training, λ None outside T2."""
         if AUTO_LAM in self.lams:

@@ -89,9 +89,7 @@ def resolve_lam(cfg: RunConfig, episodes: Sequence[Episode], task: Task) -> tupl
         # On clouds: the reach of each class's points (`cloud_distances`), not the objects' poses.
         from pst.transforms.point_clouds import PointCloudSpace, cloud_distances
 
-        # One-step histories: the reach of each step's cloud, whatever the policy's history.
-        assert cfg.cloud is not None
-        space = task.point_cloud_space(task.problem_space("T1", None, 1, 1), cfg.cloud, cfg.ball)
+        space = cfg.sensor_space(task)
         assert isinstance(space, PointCloudSpace)
         dist = cloud_distances(space, episodes)
     else:
