@@ -238,7 +238,7 @@ def test_run_writes_results_report_and_figures(tmp_path):
     assert on_disk == json.loads(json.dumps(results))
     for key in ("command", "config", "seeds", "versions", "eval_sets", "summary", "timings", "episodes", "figures"):
         assert key in on_disk
-    assert set(on_disk["versions"]) >= {"pst", "torch", "numpy", "python", "cpu", "git"}
+    assert set(on_disk["versions"]) >= {"pst", "torch", "numpy", "python", "cpu", "git", "native"}
     assert set(on_disk["timings"]) == {"collect", "train_and_evaluate", "report"}
     assert on_disk["eval_sets"]["seed"] == cfg.eval_seed
     episodes = on_disk["episodes"]

@@ -9,12 +9,21 @@ from pathlib import Path
 
 
 def versions() -> dict[str, str]:
-    """Versions of pst, torch, numpy and Python, the platform, the CPU (`pst.device.cpu_summary`)
-    and pst's git commit, as recorded in results.json (and report.md's Versions line)."""
+    """Versions of pst, torch, numpy and Python, the platform, the CPU (`pst.device.cpu_summary`),
+    pst's git commit and the commit its native extension was built from (`native`: an extension
+    left from another commit shows), as recorded in results.json (and report.md's Versions line)."""
+    from pst import _native
     from pst.device import cpu_summary
     from pst.train.checkpoint import versions as train_versions
 
-    return {**train_versions(), "platform": platform.platform(), "cpu": cpu_summary(), "git": git_commit()}
+    return {
+        **train_versions(),
+        "platform": platform.platform(),
+        "cpu": cpu_summary(),
+        "git": git_commit(),
+        # An extension built before it recorded its commit has no __build_commit__.
+        "native": getattr(_native, "__build_commit__", "unknown"),
+    }
 
 
 def git_commit() -> str:
