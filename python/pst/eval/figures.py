@@ -198,7 +198,7 @@ def plot_lambda_ablations(experiments: list[Experiment], path: str | os.PathLike
                 ax.axvline(e.main_lam, color="0.4", linestyle=":", linewidth=1)
             ax.set_xlabel("λ")
             ax.set_ylabel(f"{POLICY_NAMES.get(policy, policy)}\nfinal reward")
-            counts = sorted({len(per_seed_means(select(e.records, "T2", lam, None), "final_reward")) for lam in e.lams})
+            counts = sorted({len({r["seed"] for r in select(e.records, "T2", lam)}) for lam in e.lams})
             seeds = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
             ax.legend(fontsize=8, title=f"{seeds} seeds per λ, {e.epochs} ep", title_fontsize=8)
             ax.grid(alpha=0.3)

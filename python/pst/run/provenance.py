@@ -12,7 +12,6 @@ def versions() -> dict[str, str]:
     """Versions of pst, torch, numpy and Python, the platform, the CPU (`pst.device.cpu_summary`),
     pst's git commit and the commit its native extension was built from (`native`: an extension
     left from another commit shows), as recorded in results.json (and report.md's Versions line)."""
-    from pst import _native
     from pst.device import cpu_summary
     from pst.train.checkpoint import versions as train_versions
 
@@ -21,9 +20,16 @@ def versions() -> dict[str, str]:
         "platform": platform.platform(),
         "cpu": cpu_summary(),
         "git": git_commit(),
-        # An extension built before it recorded its commit has no __build_commit__.
-        "native": getattr(_native, "__build_commit__", "unknown"),
+        "native": native_build_commit(),
     }
+
+
+def native_build_commit() -> str:
+    """The commit the native extension was built from; `unknown` for one built before it
+    recorded it (no `__build_commit__`)."""
+    from pst import _native
+
+    return getattr(_native, "__build_commit__", "unknown")
 
 
 def git_commit() -> str:
@@ -50,9 +56,6 @@ def git_commit() -> str:
     except (OSError, subprocess.SubprocessError):
         if not COMMIT.startswith("$"):
             return f"{COMMIT} (archive)"
-        from pst import _native
-
-        # An extension built before it recorded its commit has no __build_commit__.
-        built = getattr(_native, "__build_commit__", "unknown")
+        built = native_build_commit()
         return "unknown" if built == "unknown" else f"{built} (built)"
     return commit + ("+dirty" if dirty else "")
