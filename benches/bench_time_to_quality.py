@@ -10,7 +10,8 @@ second job of the same kind.
   transformer, batch 128) counted by torch's `FlopCounterMode`; CPU ms per step with one thread;
   their share of the one-thread matrix-product rate (how far from the machine's limit a step is);
   then the levers measured on the same step: torch's fused optimiser, three seeds' networks as one
-  `vmap`ped ensemble (per network-step), and with `--compile` the step through `torch.compile`.
+  `vmap`ped ensemble (per network-step), twice the batch (per sample), all cores' threads in one
+  step (wall time), and with `--compile` the step through `torch.compile`.
 - **The main job's trainings**: `pst.run.schedule.train_all` on PushT's 200 expert
   demonstrations, P / T1 / T2 x 3 seeds, at `--epochs` and twice that each (the profile's 90
   would take the whole job's time): the difference is the per-epoch cost without the fixed costs
@@ -66,11 +67,19 @@ def gemm_rate(m: int, k: int, n: int, dtype: torch.dtype, threads: int, seconds:
 
 
 def step_cost(
-    policy_type: str, steps: int, compiled: bool = False, fused: bool = False, ensemble: int = 1
+    policy_type: str,
+    steps: int,
+    compiled: bool = False,
+    fused: bool = False,
+    ensemble: int = 1,
+    batch_scale: int = 1,
+    threads: int = 1,
 ) -> tuple[float, float]:
     """FLOPs of one training step of the default profile of `policy_type` on PushT, and its CPU
     seconds with one thread (median over `steps`; forward, backward, optimiser step and the EMA's
-    update where the profile keeps one, as `pst.train.train` does); `compiled`:
+    update where the profile keeps one, as `pst.train.train` does); `batch_scale=k`: a batch k
+    times the profile's (an epoch in 1/k the steps), a lever measured; `threads > 1`: wall
+    seconds with that many torch threads (CPU seconds would count every thread); `compiled`:
     the network through `torch.compile` (its compilation not timed, its FLOPs not counted: 0);
     `fused=True`: the policy's optimiser rebuilt with torch's fused kernel (one kernel over all
     parameters, where the CPU's default is a Python loop over them), a lever measured;
@@ -82,16 +91,18 @@ def step_cost(
     from torch.func import functional_call, stack_module_state, vmap
     from torch.utils.flop_counter import FlopCounterMode
 
-    torch.set_num_threads(1)
+    torch.set_num_threads(threads)
+    clock = time.process_time if threads == 1 else time.perf_counter
     task = get_task("rust-pusht")
     cfg = make_run_config("rust-pusht", policy_type, device="cpu").train
+    batch_size = cfg.batch_size * batch_scale
     space = task.problem_space("T1", None, cfg.policy.history, cfg.policy.chunk)
     torch.manual_seed(0)
     policies = [make_policy(cfg.policy, space.input_dim, space.action_dim).train() for _ in range(ensemble)]
     policy = policies[0]
     opt = policy.make_optimizer()
-    x = torch.randn(ensemble, cfg.batch_size, space.input_dim)
-    y = torch.randn(ensemble, cfg.batch_size, space.chunk, space.action_dim)
+    x = torch.randn(ensemble, batch_size, space.input_dim)
+    y = torch.randn(ensemble, batch_size, space.chunk, space.action_dim)
     if ensemble > 1:
         params, buffers = stack_module_state(policies)
         stacked = nn.ParameterList(params.values())
@@ -137,9 +148,9 @@ def step_cost(
             step()
     times = []
     for _ in range(steps):
-        t0 = time.process_time()
+        t0 = clock()
         step()
-        times.append(time.process_time() - t0)
+        times.append(clock() - t0)
     return counter.get_total_flops(), sorted(times)[len(times) // 2] / ensemble
 
 
@@ -230,6 +241,17 @@ def run(args: argparse.Namespace, data: Path, tmp: Path) -> None:
             f"  {'':9s} vmap ensemble of 3 seeds: {1e3 * ensemble_s:6.1f} ms per network-step ="
             f" {cpu_s / ensemble_s:.2f}x the default's speed"
         )
+        _, double_s = step_cost(policy_type, args.steps, batch_scale=2)
+        print(
+            f"  {'':9s} twice the batch:  {1e3 * double_s:6.1f} ms/step = {2 * cpu_s / double_s:.2f}x the default's"
+            " speed per sample (an epoch in half the steps)"
+        )
+        if cores > 1:
+            _, wall_s = step_cost(policy_type, args.steps, threads=cores)
+            print(
+                f"  {'':9s} {cores} threads:        {1e3 * wall_s:6.1f} ms/step of wall time = {cpu_s / wall_s:.2f}x one"
+                " thread's (a training alone on the machine)"
+            )
         if args.compile:
             _, compiled_s = step_cost(policy_type, args.steps, compiled=True)
             print(f"  {'':9s} torch.compile'd: {1e3 * compiled_s:6.1f} ms/step = {cpu_s / compiled_s:.2f}x eager")
