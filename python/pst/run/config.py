@@ -108,7 +108,7 @@ class RunConfig:
         λ on clouds is measured with (`pst.transforms.point_clouds.cloud_distances`), whatever
         the policy's history."""
         assert self.cloud is not None, "sensor_space: a state run has no sensor"
-        return task.point_cloud_space(task.problem_space("T1", None, 1, 1), self.cloud, self.ball)
+        return sensor_space(task, self.cloud, self.ball)
 
     def jobs(self) -> list[tuple[Kind, float | None, int]]:
         """`(space, lam, seed)` of every training, λ None outside T2."""
@@ -138,6 +138,12 @@ def tag(space: Kind, lam: float | str | None, *, name_lam: bool) -> str:
     if lam is None or not name_lam:
         return space
     return f"{space}-lam{lam if lam == AUTO_LAM else format(lam, 'g')}"
+
+
+def sensor_space(task: Task, cloud: PushTSensor, ball: BallMode) -> ProblemSpace:
+    """`cloud` on `task` with one-step histories (T1's frame; the sensor is the same in every
+    space): each step's cloud on its own, what λ on clouds is measured with."""
+    return task.point_cloud_space(task.problem_space("T1", None, 1, 1), cloud, ball)
 
 
 def make_run_config(
@@ -229,7 +235,7 @@ def make_run_config(
         )
         # The task's own check that it has a sensor, before any work is done.
         try:
-            task.point_cloud_space(task.problem_space("T1", None, 1, 1), cloud, ball)
+            sensor_space(task, cloud, ball)
         except NotImplementedError as err:
             raise ValueError(f"obs: {err}") from None
         train = dataclasses.replace(train, policy=dataclasses.replace(train.policy, cloud_points=cloud.n_points))
