@@ -283,6 +283,27 @@ def test_the_versions_recorded_are_those_the_run_started_with(tmp_path, monkeypa
     assert results["versions"] == {"git": "the commit the run started on"}
 
 
+def test_a_run_resumed_by_other_code_says_which_code_made_each_result(tmp_path, monkeypatch):
+    """results.json's versions are the trainings' code, not that of the invocation that last
+    wrote it: a finished run re-read by newer code keeps its own; a run whose trainings were made
+    by two versions names each training's."""
+    import pst.run.job
+
+    checkout = {"git": "old"}
+    monkeypatch.setattr(pst.run.job, "versions", lambda: dict(checkout))
+    cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0, 1))
+    out = tmp_path / "run"
+    run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    checkout["git"] = "new"
+    again = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    assert again["versions"] == {"git": "old"} and "trained_with" not in again
+    (out / "eval" / "P-seed1.json").unlink()  # scored again by the new code
+    mixed = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    assert mixed["versions"] == {"git": "new"}
+    assert mixed["trained_with"] == {"P-seed0": {"git": "old"}, "P-seed1": {"git": "new"}}
+    assert "P-seed0: git old; P-seed1: git new" in (out / "report.md").read_text()
+
+
 def test_rerun_resumes_and_skips_finished_work(tmp_path, monkeypatch):
     cfg = tiny_config(tmp_path, spaces=("T1",), seeds=(0,))
     out = tmp_path / "run"

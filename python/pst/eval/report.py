@@ -158,6 +158,13 @@ def render_report(results: dict[str, Any], figures: dict[str, str], claims: Sequ
     versions = results.get("versions", {})
     if versions:
         parts += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()), ""]
+    trained_with = results.get("trained_with")
+    if trained_with:  # a run resumed by other code: which code made which result
+        by_commit: dict[str, list[str]] = {}
+        for name, made in trained_with.items():
+            by_commit.setdefault(made.get("git", "unknown") if made else "not recorded", []).append(name)
+        shown = "; ".join(f"{', '.join(names)}: git {commit}" for commit, names in by_commit.items())
+        parts += [f"Trained and scored by different code (the versions above wrote this file): {shown}", ""]
     return "\n".join(parts)
 
 

@@ -194,7 +194,7 @@ def run(
             train_dir(tag, seed),
             # Scored where it trained, right after (`pst.run.schedule`); the seed of its sampling
             # noise differs per training seed.
-            EvalJob(task, sets, ood_distance, cfg.eval_seed + seed, cfg.policy, eval_path(tag, seed))
+            EvalJob(task, sets, ood_distance, cfg.eval_seed + seed, cfg.policy, eval_path(tag, seed), made_with)
             if simulated
             else None,
         )
@@ -209,12 +209,13 @@ def run(
         return _trained_only(cfg, run_dir, task, checkpoints, lam_choice, command, made_with, timings, log)
 
     t0 = time.perf_counter()
-    records = [r for _, _, seed, tag in jobs for r in json.loads(eval_path(tag, seed).read_text())["episodes"]]
+    scored = {f"{tag}-seed{seed}": json.loads(eval_path(tag, seed).read_text()) for _, _, seed, tag in jobs}
+    records = [r for s in scored.values() for r in s["episodes"]]
     results: dict[str, Any] = {
         "command": command,
         "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
         "seeds": list(cfg.seeds),
-        "versions": made_with,
+        **_made_with({name: s.get("versions") for name, s in scored.items()}, made_with),
         "eval_sets": {"file": "eval_sets.npz", "seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
         "dataset": str(dataset_path(cfg)),
         **({"lam_choice": lam_choice} if lam_choice is not None else {}),
@@ -229,6 +230,17 @@ def run(
         timings["report"] = time.perf_counter() - t0
     write_json_atomic(run_dir / "results.json", results)
     return results
+
+
+def _made_with(trained_with: dict[str, dict[str, str] | None], this: dict[str, str]) -> dict[str, Any]:
+    """results.json's `versions`: the code every training was trained and scored with, where
+    they all say the same; else this invocation's, beside `trained_with`, each training's (None:
+    scored before pst recorded it), so that a run finished or resumed by other code does not
+    claim that code made its results."""
+    made = list(trained_with.values())
+    if made and made[0] is not None and all(m == made[0] for m in made):
+        return {"versions": made[0]}
+    return {"versions": this, "trained_with": trained_with}
 
 
 def _trained_only(

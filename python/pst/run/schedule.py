@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -37,6 +37,9 @@ class EvalJob:
         seed: seeds the policy's sampling noise.
         policy: the policy class, as the episode records name it.
         out: where the per-episode records go (`eval/<tag>-seed<k>.json`).
+        made_with: the versions of the code that trains and scores it (the invocation's, read at
+            its start: `pst.run.provenance.versions`), written beside the records, so that a run
+            resumed by other code still says which code made each of its results.
     """
 
     task: Task
@@ -45,6 +48,7 @@ class EvalJob:
     seed: int
     policy: str
     out: Path
+    made_with: Mapping[str, str]
 
 
 @dataclass(frozen=True)
@@ -105,7 +109,15 @@ def _train_and_evaluate(
             result, ev.sets, ev.ood_distance, space=kind, lam=lam, policy=ev.policy, seed=job.seed
         )
         write_json_atomic(
-            ev.out, {"space": kind, "lam": lam, "seed": job.seed, "rollout_s": result.seconds, "episodes": records}
+            ev.out,
+            {
+                "space": kind,
+                "lam": lam,
+                "seed": job.seed,
+                "versions": dict(ev.made_with),
+                "rollout_s": result.seconds,
+                "episodes": records,
+            },
         )
     return checkpoint
 
