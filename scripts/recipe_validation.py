@@ -65,6 +65,15 @@ _SAME += ("obs", "cloud", "ball")
 configuration has no `obs`, `cloud` or `ball`, as a base from before point clouds has none)."""
 
 
+def _made_by(results: dict[str, Any]) -> str:
+    """The commit(s) a run's trainings were made with (`trained_with` where they differ or were
+    not recorded)."""
+    if "trained_with" not in results:
+        return str(results["versions"].get("git"))
+    made = {(v or {}).get("git", "not recorded") for v in results["trained_with"].values()}
+    return " / ".join(sorted(made))
+
+
 def _finished_base(path: Path, candidate: dict[str, Any]) -> dict[str, Any]:
     """The results of a finished base run at `path`, refused unless its task, policy class,
     starts, seeds and demonstrations are the `candidate` configuration's (`RunConfig.to_dict`)."""
@@ -129,27 +138,29 @@ def main(argv: list[str] | None = None) -> int:
         base = _run(args.out / "base", make_run_config(**common))
     cand = _run(args.out / "candidate", cand_cfg)
 
+    from pst.eval.report import reward_digits
+
     rows = compare(base, cand)
+    digits = reward_digits(base["summary"])
     base_epochs, base_sched = base["config"]["train"]["epochs"], base["config"]["train"]["policy"]["lr_schedule"]
     cand_epochs, cand_sched = cand["config"]["train"]["epochs"], cand["config"]["train"]["policy"]["lr_schedule"]
     print(f"{args.env} {args.policy}, validation starts (seed {args.starts_seed}), final reward, mean ± std over seeds")
     print(
-        f"base: {base_epochs} epochs, {base_sched} (git {base['versions'].get('git')}); candidate: {cand_epochs} epochs, {cand_sched} (git {cand['versions'].get('git')})"
+        f"base: {base_epochs} epochs, {base_sched} (git {_made_by(base)}); candidate: {cand_epochs} epochs, {cand_sched} (git {_made_by(cand)})"
     )
-    print(f"{'space':8s}{'split':6s}{'base':>20s}{'candidate':>20s}  holds")
+    width = digits + 10
+    print(f"{'space':8s}{'split':6s}{'base':^{2 * width}s}{'candidate':^{2 * width}s}  holds")
     for r in rows:
         b, c = r["base"], r["candidate"]
-        print(
-            f"{r['space']:8s}{r['split']:6s}{b['mean']:>12.1f} ± {b['std']:<5.1f}{c['mean']:>12.1f} ± {c['std']:<5.1f}"
-            f"  {'yes' if r['holds'] else 'NO'}"
-        )
+        shown = [f"{x['mean']:>{width}.{digits}f} ± {x['std']:<{width - 3}.{digits}f}" for x in (b, c)]
+        print(f"{r['space']:8s}{r['split']:6s}{shown[0]}{shown[1]}  {'yes' if r['holds'] else 'NO'}")
     train_s = {name: res["timings"].get("train_and_evaluate") for name, res in (("base", base), ("candidate", cand))}
     payload = {
         "env": args.env,
         "policy": args.policy,
         "starts_seed": args.starts_seed,
-        "base": {"epochs": base_epochs, "lr_schedule": base_sched, "git": base["versions"].get("git")},
-        "candidate": {"epochs": cand_epochs, "lr_schedule": cand_sched, "git": cand["versions"].get("git")},
+        "base": {"epochs": base_epochs, "lr_schedule": base_sched, "git": _made_by(base)},
+        "candidate": {"epochs": cand_epochs, "lr_schedule": cand_sched, "git": _made_by(cand)},
         "rule": "the candidate's mean final reward >= the base's mean - the base's std across seeds",
         "rows": rows,
         "holds": all(r["holds"] for r in rows),
