@@ -12,33 +12,12 @@ MuJoCo substeps of 20 ms. Also timed: the QP's share of a step.
 from __future__ import annotations
 
 import argparse
-import math
 import time
 import warnings
 
-import metaworld
 import numpy as np
+from bench_metaworld import steps_per_s, stock_env
 from pst.envs.aloha_pusht import AlohaPushTEnv, Realism
-
-
-def _stock():
-    mt1 = metaworld.MT1("pick-place-v3", seed=0)
-    env = mt1.train_classes["pick-place-v3"]()
-    env.set_task(mt1.train_tasks[0])
-    return env
-
-
-def _steps_per_s(env, actions: np.ndarray, episode: int, stock: bool, repeats: int) -> float:
-    best = math.inf
-    for _ in range(repeats):
-        env.reset(seed=0) if not stock else env.reset()
-        t0 = time.perf_counter()
-        for t, a in enumerate(actions):
-            if t and t % episode == 0:
-                env.reset()
-            env.step(a.astype(np.float32) if stock else a)
-        best = min(best, time.perf_counter() - t0)
-    return len(actions) / best
 
 
 def main() -> None:
@@ -47,16 +26,16 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
     warnings.filterwarnings("ignore")
-    stock = _stock()
+    stock = stock_env("pick-place-v3")
     stock_actions = np.random.default_rng(0).uniform(-1.0, 1.0, (args.steps, 4))
-    rate_stock = _steps_per_s(stock, stock_actions, 500, True, args.repeats)
+    rate_stock = steps_per_s(stock, stock_actions, 500, True, args.repeats)
 
     env = AlohaPushTEnv()
     env.action_space.seed(0)
     actions = np.array([env.action_space.sample() for _ in range(args.steps)])
-    rate = _steps_per_s(env, actions, env.horizon, False, args.repeats)
+    rate = steps_per_s(env, actions, env.horizon, False, args.repeats)
     ideal = AlohaPushTEnv(realism=Realism.ideal())
-    rate_ideal = _steps_per_s(ideal, actions, env.horizon, False, args.repeats)
+    rate_ideal = steps_per_s(ideal, actions, env.horizon, False, args.repeats)
 
     env.reset(seed=0)
     target = np.concatenate((env.ee_pose()[:3] + 0.01, env.ee_pose()[3:]))

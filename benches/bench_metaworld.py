@@ -30,7 +30,8 @@ from pst.envs.process_pool import ProcessBatchEnv
 from pst.tasks import get_task
 
 
-def _stock(name: str):
+def stock_env(name: str):
+    """Meta-World's own env `name` at its first training task."""
     mt1 = metaworld.MT1(name, seed=0)
     env = mt1.train_classes[name]()
     env.set_task(mt1.train_tasks[0])
@@ -52,7 +53,9 @@ def _actions(n: int, dim: int) -> np.ndarray:
     return a
 
 
-def _steps_per_s(env, actions: np.ndarray, episode: int, stock: bool, repeats: int) -> float:
+def steps_per_s(env, actions: np.ndarray, episode: int, stock: bool, repeats: int) -> float:
+    """Env-steps/s of `actions` through `env`, reset every `episode` steps: the best of `repeats`
+    (`stock`: Meta-World's API, float32 actions and an unseeded reset)."""
     best = math.inf
     for _ in range(repeats):
         env.reset(seed=0) if not stock else env.reset()
@@ -99,10 +102,10 @@ def _batch(n_envs: int, steps: int) -> tuple[float, float]:
 
 
 _MEMORY_ROWS = {
-    "stock pick-place-v3 (cylinder)": lambda: _stock("pick-place-v3"),
+    "stock pick-place-v3 (cylinder)": lambda: stock_env("pick-place-v3"),
     "pst/MetaWorldPickPlace-v0": MetaWorldPickPlaceEnv,
     "pst/MetaWorldPickPlace-v0, rgb_array": lambda: MetaWorldPickPlaceEnv(render_mode="rgb_array"),
-    "stock assembly-v3": lambda: _stock("assembly-v3"),
+    "stock assembly-v3": lambda: stock_env("assembly-v3"),
     "pst/MetaWorldAssembly-v0": MetaWorldAssemblyEnv,
     "pst/MetaWorldAssembly-v0, rgb_array": lambda: MetaWorldAssemblyEnv(render_mode="rgb_array"),
 }
@@ -137,15 +140,15 @@ def main() -> None:
 
     print(f"env-steps/s, {args.steps} random-action steps, best of {args.repeats}")
     rows = [
-        ("pick-place", "stock pick-place-v3 (cylinder)", _stock("pick-place-v3"), 4, 500, True),
+        ("pick-place", "stock pick-place-v3 (cylinder)", stock_env("pick-place-v3"), 4, 500, True),
         ("pick-place", "stock pick-place-v3, pst's cube", _stock_cube(), 4, 500, True),
         ("pick-place", "pst/MetaWorldPickPlace-v0", MetaWorldPickPlaceEnv(), 4, MetaWorldPickPlaceEnv.horizon, False),
-        ("assembly", "stock assembly-v3", _stock("assembly-v3"), 4, 500, True),
+        ("assembly", "stock assembly-v3", stock_env("assembly-v3"), 4, 500, True),
         ("assembly", "pst/MetaWorldAssembly-v0", MetaWorldAssemblyEnv(), 5, MetaWorldAssemblyEnv.horizon, False),
     ]
     speed, resets = {}, {}
     for _task, label, env, dim, episode, stock in rows:
-        speed[label] = _steps_per_s(env, _actions(args.steps, dim), episode, stock, args.repeats)
+        speed[label] = steps_per_s(env, _actions(args.steps, dim), episode, stock, args.repeats)
         resets[label] = _resets_per_s(env, 100, args.repeats)
         print(f"  {label:34s} {speed[label]:8.0f} steps/s   reset {1e3 / resets[label]:6.2f} ms")
     print("ratios pst / stock (steps/s; > 1 is faster):")
