@@ -66,12 +66,10 @@ configuration has no `obs`, `cloud` or `ball`, as a base from before point cloud
 
 
 def _made_by(results: dict[str, Any]) -> str:
-    """The commit(s) a run's trainings were made with (`trained_with` where they differ or were
-    not recorded)."""
-    if "trained_with" not in results:
-        return str(results["versions"].get("git"))
-    made = {(v or {}).get("git", "not recorded") for v in results["trained_with"].values()}
-    return " / ".join(sorted(made))
+    """The commit(s) a run's trainings were made with (`pst.run.provenance.made_by`)."""
+    from pst.run.provenance import made_by
+
+    return " / ".join(sorted(made_by(results)))
 
 
 def _finished_base(path: Path, candidate: dict[str, Any]) -> dict[str, Any]:

@@ -16,6 +16,7 @@ from pst.eval.experiments import Experiment, group_experiments, load_experiments
 from pst.eval.figures import plot_binned, plot_heatmaps_for, plot_lambda_ablations, plot_statistics
 from pst.eval.records import REAL_WORLD_METRICS, REAL_WORLD_TASK, select, summary, variant_label, variants
 from pst.fileio import write_json_atomic, write_text_atomic
+from pst.run.provenance import made_by
 from pst.tasks.base import Task
 
 
@@ -158,12 +159,8 @@ def render_report(results: dict[str, Any], figures: dict[str, str], claims: Sequ
     versions = results.get("versions", {})
     if versions:
         parts += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()), ""]
-    trained_with = results.get("trained_with")
-    if trained_with:  # a run resumed by other code: which code made which result
-        by_commit: dict[str, list[str]] = {}
-        for name, made in trained_with.items():
-            by_commit.setdefault(made.get("git", "unknown") if made else "not recorded", []).append(name)
-        shown = "; ".join(f"{', '.join(names)}: git {commit}" for commit, names in by_commit.items())
+    if results.get("trained_with"):  # a run resumed by other code: which code made which result
+        shown = "; ".join(f"{', '.join(names)}: git {commit}" for commit, names in made_by(results).items())
         parts += [f"Trained and scored by different code (the versions above wrote this file): {shown}", ""]
     return "\n".join(parts)
 
