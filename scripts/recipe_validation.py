@@ -66,8 +66,8 @@ configuration has no `obs`, `cloud` or `ball`, as a base from before point cloud
 
 
 def _made_by(results: dict[str, Any]) -> str:
-    """The commit(s) a run's trainings were made with (`pst.run.provenance.made_by`)."""
-    from pst.run.provenance import made_by
+    """The commit(s) a run's trainings were made with (`pst.eval.report.made_by`)."""
+    from pst.eval.report import made_by
 
     return " / ".join(sorted(made_by(results)))
 

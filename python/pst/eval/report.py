@@ -16,8 +16,20 @@ from pst.eval.experiments import Experiment, group_experiments, load_experiments
 from pst.eval.figures import plot_binned, plot_heatmaps_for, plot_lambda_ablations, plot_statistics
 from pst.eval.records import REAL_WORLD_METRICS, REAL_WORLD_TASK, select, summary, variant_label, variants
 from pst.fileio import write_json_atomic, write_text_atomic
-from pst.run.provenance import made_by
 from pst.tasks.base import Task
+
+
+def made_by(results: dict[str, Any]) -> dict[str, list[str]]:
+    """The commits a results.json's trainings were made with, each with its trainings' names
+    (`trained_with`, where they differ or some were not recorded; else every training at
+    `versions`' commit)."""
+    trained_with = results.get("trained_with")
+    if not trained_with:
+        return {str(results.get("versions", {}).get("git", "unknown")): ["all"]}
+    by_commit: dict[str, list[str]] = {}
+    for name, made in trained_with.items():
+        by_commit.setdefault(made.get("git", "unknown") if made else "not recorded", []).append(name)
+    return by_commit
 
 
 def real_world_markdown(records: list[dict]) -> str:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import platform
 import subprocess
 from pathlib import Path
-from typing import Any
 
 
 def versions() -> dict[str, str]:
@@ -23,19 +22,6 @@ def versions() -> dict[str, str]:
         "git": git_commit(),
         "native": native_build_commit(),
     }
-
-
-def made_by(results: dict[str, Any]) -> dict[str, list[str]]:
-    """The commits a results.json's trainings were made with, each with its trainings' names
-    (`trained_with`, where they differ or some were not recorded; else every training at
-    `versions`' commit)."""
-    trained_with = results.get("trained_with")
-    if not trained_with:
-        return {str(results.get("versions", {}).get("git", "unknown")): ["all"]}
-    by_commit: dict[str, list[str]] = {}
-    for name, made in trained_with.items():
-        by_commit.setdefault(made.get("git", "unknown") if made else "not recorded", []).append(name)
-    return by_commit
 
 
 def native_build_commit() -> str:
