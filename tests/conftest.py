@@ -12,6 +12,29 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Stop before any test when the installed pst is not this checkout's python/pst: a
+    non-editable install left from an older commit would be what the tests import and check."""
+    import pst
+
+    installed, checkout = Path(pst.__file__).resolve().parent, ROOT / "python" / "pst"
+    if installed == checkout.resolve():
+        return
+    stale = sorted(
+        str(path.relative_to(checkout))
+        for path in checkout.rglob("*.py")
+        if not (installed / path.relative_to(checkout)).is_file()
+        or (installed / path.relative_to(checkout)).read_bytes() != path.read_bytes()
+    )
+    if stale:
+        pytest.exit(
+            f"pst imported from {installed} differs from this checkout's python/pst in "
+            f"{', '.join(stale[:5])}{' ...' if len(stale) > 5 else ''}: `make install` (or `make develop`) "
+            "installs this checkout",
+            returncode=4,
+        )
+
+
 @pytest.fixture
 def train_py(tmp_path: Path) -> Callable[..., tuple[Path, str]]:
     """Run `python train.py --env ENV` at a tiny budget (3 demos, 3 + 5 starts, 1 seed, 1 epoch,
