@@ -22,7 +22,7 @@ import pst
 
 # Lowest first. A module may import its own layer and the layers below it.
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("pst", "pst._native", "pst._archive_commit", "pst.fileio", "pst.device"),
+    ("pst", "pst._native", "pst._archive_commit", "pst.fileio", "pst.device", "pst.provenance"),
     ("pst.transforms",),
     ("pst.envs",),
     ("pst.data",),

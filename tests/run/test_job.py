@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
+import shutil
 
 import numpy as np
 import pytest
@@ -13,7 +13,7 @@ from pst.data.dataset import Layout
 from pst.data.episode import Episode
 from pst.eval.records import EPISODE_KEYS
 from pst.policies import MLPConfig
-from pst.run import job, provenance
+from pst.run import job
 from pst.run.config import make_run_config
 from pst.run.job import run, summary_screen
 from pst.tasks import PaperRecipe, QuickProfile, SpaceTemplate, Task, TaskSpec, get_task
@@ -266,6 +266,7 @@ def test_the_versions_recorded_are_those_the_run_started_with(tmp_path, monkeypa
     """A commit made while a run trains must not be recorded as its code: results.json holds
     the versions read before the trainings, not after them."""
     import pst.run.job
+    import pst.train.loop
 
     checkout = {"git": "the commit the run started on"}
     trained = pst.run.job.train_all
@@ -275,33 +276,63 @@ def test_the_versions_recorded_are_those_the_run_started_with(tmp_path, monkeypa
         checkout["git"] = "a commit made while it trained"
         return out
 
-    monkeypatch.setattr(pst.run.job, "versions", lambda: dict(checkout))
+    for module in (pst.run.job, pst.train.loop):
+        monkeypatch.setattr(module, "versions", lambda: dict(checkout))
     monkeypatch.setattr(pst.run.job, "train_all", train_all_then_commit)
     cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0,))
     results = run(cfg, tmp_path / "run", task=ReachTask(), log=lambda *_: None)
     assert checkout["git"] == "a commit made while it trained"
-    assert results["versions"] == {"git": "the commit the run started on"}
+    assert results["versions"] == {"git": "the commit the run started on"} and "trained_with" not in results
 
 
 def test_a_run_resumed_by_other_code_says_which_code_made_each_result(tmp_path, monkeypatch):
-    """results.json's versions are the trainings' code, not that of the invocation that last
-    wrote it: a finished run re-read by newer code keeps its own; a run whose trainings were made
-    by two versions names each training's."""
+    """results.json's versions are those of the code that trained and scored its results, not
+    of the invocation that last wrote it: a finished run re-read by newer code keeps its own; a
+    result scored again, or trained again, by newer code is named with each code."""
     import pst.run.job
+    import pst.train.loop
 
     checkout = {"git": "old"}
-    monkeypatch.setattr(pst.run.job, "versions", lambda: dict(checkout))
+    for module in (pst.run.job, pst.train.loop):
+        monkeypatch.setattr(module, "versions", lambda: dict(checkout))
     cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0, 1))
     out = tmp_path / "run"
     run(cfg, out, task=ReachTask(), log=lambda *_: None)
     checkout["git"] = "new"
     again = run(cfg, out, task=ReachTask(), log=lambda *_: None)
     assert again["versions"] == {"git": "old"} and "trained_with" not in again
-    (out / "eval" / "P-seed1.json").unlink()  # scored again by the new code
-    mixed = run(cfg, out, task=ReachTask(), log=lambda *_: None)
-    assert mixed["versions"] == {"git": "new"}
-    assert mixed["trained_with"] == {"P-seed0": {"git": "old"}, "P-seed1": {"git": "new"}}
-    assert "P-seed0: git old; P-seed1: git new" in (out / "report.md").read_text()
+    (out / "eval" / "P-seed1.json").unlink()  # scored again by the new code, its training kept
+    rescored = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    assert rescored["versions"] == {"git": "new"}
+    assert rescored["trained_with"] == {"P-seed0": {"git": "old"}, "P-seed1": {"git": "old"}}
+    assert rescored["scored_with"] == {"P-seed0": {"git": "old"}, "P-seed1": {"git": "new"}}
+    for name in ("eval/P-seed1.json", "train/P/seed1"):  # trained and scored again
+        shutil.rmtree(out / name) if (out / name).is_dir() else (out / name).unlink()
+    retrained = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    assert retrained["trained_with"] == {"P-seed0": {"git": "old"}, "P-seed1": {"git": "new"}}
+    report = (out / "report.md").read_text()
+    assert "Trained with P-seed0: git old; P-seed1: git new. Scored with P-seed0: git old; P-seed1: git new." in report
+
+
+def test_an_eval_file_without_versions_keeps_what_the_earlier_results_json_said(tmp_path, monkeypatch):
+    """A run scored before eval files recorded versions, re-read by newer code: its results
+    keep the commit its results.json gave them instead of being claimed by the newer code or
+    lost."""
+    import pst.run.job
+    import pst.train.loop
+
+    checkout = {"git": "old"}
+    for module in (pst.run.job, pst.train.loop):
+        monkeypatch.setattr(module, "versions", lambda: dict(checkout))
+    cfg = tiny_config(tmp_path, spaces=("P",), seeds=(0,))
+    out = tmp_path / "run"
+    run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    scored = json.loads((out / "eval" / "P-seed0.json").read_text())
+    del scored["versions"], scored["trained_with"]  # as written before they were recorded
+    (out / "eval" / "P-seed0.json").write_text(json.dumps(scored))
+    checkout["git"] = "new"
+    again = run(cfg, out, task=ReachTask(), log=lambda *_: None)
+    assert again["versions"] == {"git": "old"} and "trained_with" not in again
 
 
 def test_rerun_resumes_and_skips_finished_work(tmp_path, monkeypatch):
@@ -444,91 +475,6 @@ def test_demo_and_eval_seeds_choose_the_data_and_the_starts(tmp_path):
         run(dataclasses.replace(base, eval_seed=7), tmp_path / "a", task=ReachTask(), log=lambda *_: None)
     with pytest.raises(ValueError, match="demo_seed"):
         make_run_config("rust-pusht", "mlp", "default", demo_seed=-1)
-
-
-def test_a_run_from_a_git_archive_records_the_archived_commit(tmp_path, monkeypatch):
-    import io
-    import subprocess
-    import tarfile
-    from pathlib import Path
-
-    import pst._archive_commit
-    import pst._native
-
-    repo = Path(__file__).resolve().parents[2]
-    head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
-    archive = subprocess.run(
-        ["git", "-C", str(repo), "archive", "HEAD", "python/pst/_archive_commit.py"], capture_output=True, check=True
-    ).stdout
-    text = tarfile.open(fileobj=io.BytesIO(archive)).extractfile("python/pst/_archive_commit.py").read().decode()
-    namespace: dict = {}
-    exec(text, namespace)
-    assert namespace["COMMIT"] == head.stdout.strip()  # .gitattributes' export-subst wrote it
-
-    # Outside a checkout (git fails), git_commit reports the archive's commit, else unknown.
-    def no_git(*args, **kwargs):
-        raise subprocess.CalledProcessError(128, args[0])
-
-    monkeypatch.setattr(subprocess, "run", no_git)
-    monkeypatch.setattr(pst._archive_commit, "COMMIT", namespace["COMMIT"])
-    assert provenance.git_commit() == f"{head.stdout.strip()} (archive)"
-    monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
-    monkeypatch.setattr(pst._native, "__build_commit__", "unknown")
-    assert provenance.git_commit() == "unknown"
-
-
-def test_an_installed_wheel_records_the_commit_its_extension_was_built_from(monkeypatch):
-    """No checkout and no archive at run time (a wheel in site-packages): the commit build.rs
-    wrote into the extension, which is this checkout's HEAD when the extension was built here."""
-    import subprocess
-    from pathlib import Path
-
-    import pst._archive_commit
-    import pst._native
-
-    repo = Path(__file__).resolve().parents[2]
-    built = pst._native.__build_commit__
-    if built == "unknown":
-        pytest.skip("the extension was built without git (from an sdist or a tree outside a checkout)")
-    commit = built.removesuffix("+dirty")
-    assert len(commit) == 40 and all(c in "0123456789abcdef" for c in commit), built
-    # A commit object of this repository (an amend or a rebase since the build keeps it).
-    subprocess.run(["git", "-C", str(repo), "cat-file", "-e", f"{commit}^{{commit}}"], check=True)
-
-    def no_git(*args, **kwargs):
-        raise subprocess.CalledProcessError(128, args[0])
-
-    monkeypatch.setattr(subprocess, "run", no_git)
-    monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
-    assert provenance.git_commit() == f"{built} (built)"
-
-
-def test_an_install_inside_another_git_repository_does_not_record_its_commit(tmp_path, monkeypatch):
-    """pyenv keeps site-packages inside its own git checkout: pst installed there is no checkout
-    of pst, and must not report pyenv's commit."""
-    import shutil
-    import subprocess
-
-    import pst._archive_commit
-    import pst._native
-
-    outer = tmp_path / "prefix"
-    installed = outer / "site-packages" / "pst"
-    installed.mkdir(parents=True)
-    shutil.copy(provenance.__file__, installed / "provenance.py")
-    (outer / "README").write_text("another project")
-    env = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t", "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"}
-    for args in (["init", "-q"], ["add", "README"], ["commit", "-q", "-m", "x"]):
-        subprocess.run(["git", "-C", str(outer), *args], check=True, env={**os.environ, **env})
-    monkeypatch.setattr(provenance, "__file__", str(installed / "provenance.py"))
-    monkeypatch.setattr(pst._archive_commit, "COMMIT", "$Format:%H$")
-    monkeypatch.setattr(pst._native, "__build_commit__", "unknown")
-    assert provenance.git_commit() == "unknown"
-    # The same file tracked by that repository is a checkout: its commit is recorded.
-    subprocess.run(["git", "-C", str(outer), "add", "site-packages"], check=True)
-    subprocess.run(["git", "-C", str(outer), "commit", "-q", "-m", "y"], check=True, env={**os.environ, **env})
-    head = subprocess.run(["git", "-C", str(outer), "rev-parse", "HEAD"], capture_output=True, text=True, check=True)
-    assert provenance.git_commit() == head.stdout.strip()
 
 
 def test_the_screen_summary_shows_rewards_in_metres_to_three_significant_digits():

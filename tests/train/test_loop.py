@@ -145,7 +145,7 @@ def test_checkpoint_holds_everything_and_no_temp_files(tmp_path: Path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["last.pt", "run.json"]
     record = json.loads((tmp_path / "run.json").read_text())
     assert record["status"] == "finished" and record["seed"] == 0 and record["epochs_completed"] == 2
-    assert set(record["versions"]) == {"pst", "torch", "numpy", "python"}
+    assert set(record["versions"]) == {"pst", "torch", "numpy", "python", "platform", "cpu", "git", "native"}
     assert record["feature_names"] == list(space.feature_names) and record["n_samples"] == 6 * 15
     assert len(record["losses"]) == 2 and record["timing"]["steps"] == result.steps
 

@@ -18,17 +18,20 @@ from pst.eval.records import REAL_WORLD_METRICS, REAL_WORLD_TASK, select, summar
 from pst.fileio import write_json_atomic, write_text_atomic
 from pst.tasks.base import Task
 
+NOT_RECORDED = "not recorded"
+"""`made_by`'s commit of a result whose versions were not recorded (scored before pst did)."""
 
-def made_by(results: dict[str, Any]) -> dict[str, list[str]]:
-    """The commits a results.json's trainings were made with, each with its trainings' names
-    (`trained_with`, where they differ or some were not recorded; else every training at
-    `versions`' commit)."""
-    trained_with = results.get("trained_with")
-    if not trained_with:
+
+def made_by(results: dict[str, Any], key: str = "trained_with") -> dict[str, list[str]]:
+    """The commits a results.json's results were trained (`key` "trained_with") or scored
+    ("scored_with") with, each with its results' names, where they differ or some were not
+    recorded; else every result at `versions`' commit ("all")."""
+    each = results.get(key)
+    if not each:
         return {str(results.get("versions", {}).get("git", "unknown")): ["all"]}
     by_commit: dict[str, list[str]] = {}
-    for name, made in trained_with.items():
-        by_commit.setdefault(made.get("git", "unknown") if made else "not recorded", []).append(name)
+    for name, made in each.items():
+        by_commit.setdefault(made.get("git", "unknown") if made else NOT_RECORDED, []).append(name)
     return by_commit
 
 
@@ -172,8 +175,18 @@ def render_report(results: dict[str, Any], figures: dict[str, str], claims: Sequ
     if versions:
         parts += ["Versions: " + ", ".join(f"{k} {v}" for k, v in versions.items()), ""]
     if results.get("trained_with"):  # a run resumed by other code: which code made which result
-        shown = "; ".join(f"{', '.join(names)}: git {commit}" for commit, names in made_by(results).items())
-        parts += [f"Trained and scored by different code (the versions above wrote this file): {shown}", ""]
+        shown = {
+            key: "; ".join(
+                f"{', '.join(names)}: {commit if commit == NOT_RECORDED else 'git ' + commit}"
+                for commit, names in made_by(results, key).items()
+            )
+            for key in ("trained_with", "scored_with")
+        }
+        parts += [
+            f"Not all made by one code (the versions above wrote this file). Trained with {shown['trained_with']}. "
+            f"Scored with {shown['scored_with']}.",
+            "",
+        ]
     return "\n".join(parts)
 
 

@@ -6,7 +6,6 @@ job         one run of the main job: demonstrations (cached), λ from them, trai
             evaluation on fixed starts, results.json and the report; resumable
 schedule    the trainings of a run: one after another, or several at once on the pool
 pool        the one spawn process pool (the trainings of a run, the runs of a sweep)
-provenance  the versions and the git commit a run records
 sweep       `pst sweep`: a grid of one-training runs on the pool or on Ray
 index       a sweep directory's index, lock and per-run state (`pst sweep --status`)
 """

@@ -29,8 +29,8 @@ from pst.eval.records import summary
 from pst.eval.report import reward_digits, write_report
 from pst.eval.sets import load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
+from pst.provenance import CODE_KEYS, versions
 from pst.run.config import RunConfig, resolve_auto
-from pst.run.provenance import versions
 from pst.run.schedule import EvalJob, TrainJob, train_all
 from pst.tasks.base import Task
 from pst.transforms.locality import AUTO_LAM
@@ -215,7 +215,7 @@ def run(
         "command": command,
         "config": {**cfg.to_dict(), "epochs": cfg.train.epochs},
         "seeds": list(cfg.seeds),
-        **_made_with({name: s.get("versions") for name, s in scored.items()}, made_with),
+        **_made_with(scored, made_with, run_dir / "results.json"),
         "eval_sets": {"file": "eval_sets.npz", "seed": sets.seed, "n_id": len(sets.id), "n_ood": len(sets.ood)},
         "dataset": str(dataset_path(cfg)),
         **({"lam_choice": lam_choice} if lam_choice is not None else {}),
@@ -232,15 +232,32 @@ def run(
     return results
 
 
-def _made_with(trained_with: dict[str, dict[str, str] | None], this: dict[str, str]) -> dict[str, Any]:
-    """results.json's `versions`: the code every training was trained and scored with, where
-    they all say the same; else this invocation's, beside `trained_with`, each training's (None:
-    scored before pst recorded it), so that a run finished or resumed by other code does not
-    claim that code made its results."""
-    made = list(trained_with.values())
-    if made and made[0] is not None and all(m == made[0] for m in made):
-        return {"versions": made[0]}
-    return {"versions": this, "trained_with": trained_with}
+def _made_with(scored: dict[str, dict[str, Any]], this: dict[str, str], before: Path) -> dict[str, Any]:
+    """results.json's `versions`: the versions every result was trained and scored with, where
+    their code (`CODE_KEYS`) is the same; else this invocation's, beside `trained_with` and
+    `scored_with`, each result's (None: not recorded), so that a run finished or resumed by other
+    code does not claim that code made its results. An eval file without them (scored before pst
+    recorded them) keeps what the run's earlier results.json (`before`) said of its result."""
+    earlier = _attributed(before, list(scored))
+    trained = {name: s.get("trained_with") or earlier.get(name) for name, s in scored.items()}
+    scorers = {name: s.get("versions") or earlier.get(name) for name, s in scored.items()}
+    made = [*trained.values(), *scorers.values()]
+    recorded = [{k: m.get(k) for k in CODE_KEYS} for m in made if m is not None]
+    if made and len(recorded) == len(made) and all(c == recorded[0] for c in recorded):
+        return {"versions": next(iter(scorers.values()))}
+    return {"versions": this, "trained_with": trained, "scored_with": scorers}
+
+
+def _attributed(results_json: Path, names: list[str]) -> dict[str, dict[str, str]]:
+    """The versions an earlier results.json gives each of `names` (its `trained_with`'s, else its
+    `versions`); empty where there is none or it cannot be read."""
+    try:
+        results = json.loads(results_json.read_text())
+        each, versions = results.get("trained_with") or {}, results["versions"]
+    except (OSError, ValueError, KeyError, AttributeError, TypeError):
+        return {}
+    found = {name: each.get(name) if each else versions for name in names}
+    return {name: v for name, v in found.items() if isinstance(v, dict)}
 
 
 def _trained_only(

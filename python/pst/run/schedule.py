@@ -37,9 +37,10 @@ class EvalJob:
         seed: seeds the policy's sampling noise.
         policy: the policy class, as the episode records name it.
         out: where the per-episode records go (`eval/<tag>-seed<k>.json`).
-        made_with: the versions of the code that trains and scores it (the invocation's, read at
-            its start: `pst.run.provenance.versions`), written beside the records, so that a run
-            resumed by other code still says which code made each of its results.
+        made_with: the versions of the code that scores it (the invocation's, read at its start:
+            `pst.provenance.versions`), written beside the records and the training's own (its
+            run.json's), so that a run resumed by other code still says which code made each of
+            its results.
     """
 
     task: Task
@@ -91,7 +92,7 @@ def _train_and_evaluate(
     from pst.eval.records import episode_records
     from pst.train import train
 
-    checkpoint = train(
+    trained = train(
         train_cfg,
         episodes,
         job.space,
@@ -100,7 +101,8 @@ def _train_and_evaluate(
         device=device,
         progress=progress,
         on_epoch_end=on_epoch_end,
-    ).checkpoint
+    )
+    checkpoint = trained.checkpoint
     ev = job.evaluate
     if ev is not None:
         result = evaluate_checkpoint(checkpoint, ev.task, ev.sets, device, seed=ev.seed, progress=progress)
@@ -115,6 +117,7 @@ def _train_and_evaluate(
                 "lam": lam,
                 "seed": job.seed,
                 "versions": dict(ev.made_with),
+                "trained_with": json.loads(trained.run_json.read_text())["versions"],
                 "rollout_s": result.seconds,
                 "episodes": records,
             },

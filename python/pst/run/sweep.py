@@ -33,11 +33,11 @@ from typing import TYPE_CHECKING, Any
 
 from pst.eval.sets import EVAL_SEED
 from pst.fileio import write_json_atomic
+from pst.provenance import git_commit
 from pst.run.config import SPACES, Device, RunConfig, make_run_config, tag
 from pst.run.index import ERROR, INDEX, RESULTS, RUNNING, damaged_results, lock, mark_done, read_index
 from pst.run.job import Log, check_resumable, collect_or_load, dataset_path, resolve_lam
 from pst.run.pool import NotRun, ProcessPool
-from pst.run.provenance import git_commit
 from pst.run.schedule import worker_threads
 from pst.transforms.locality import AUTO_LAM
 

@@ -1,4 +1,4 @@
-"""Atomic, verified checkpoint files, and the versions recorded with every run.
+"""Atomic, verified checkpoint files.
 
 A checkpoint is a dict of plain types and tensors, loaded with `weights_only=True` (no
 pickled code). It holds everything a run needs to resume and an agent needs to act:
@@ -17,7 +17,7 @@ pickled code). It holds everything a run needs to resume and an agent needs to a
     losses: list[float]         mean training loss of each completed epoch
     seed: int
     dataset_sha256: str         fingerprint of the transformed dataset (x, y)
-    versions: dict
+    versions: dict              `pst.provenance.versions` of the code that saved it
     sha256: str                 `state_digest` of everything above (format 2 on)
 
 Integrity: torch's zip container checks nothing on load, so a flipped byte used to load as a
@@ -36,13 +36,11 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
-import platform
 import shutil
 import struct
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from pst.fileio import write_atomic
@@ -75,18 +73,6 @@ log = logging.getLogger("pst.train")
 
 class CheckpointError(ValueError):
     """A file that is not a complete, intact pst checkpoint; the message names its path."""
-
-
-def versions() -> dict[str, str]:
-    """Versions of pst, torch, numpy and python."""
-    import pst
-
-    return {
-        "pst": str(pst.__version__),
-        "torch": str(torch.__version__),
-        "numpy": str(np.__version__),
-        "python": platform.python_version(),
-    }
 
 
 def state_digest(state: Any) -> str:

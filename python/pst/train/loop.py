@@ -34,7 +34,8 @@ from pst.data.windows import WindowDataset, make_dataset
 from pst.device import autocast, cpu_summary, resolve_device, resolve_precision
 from pst.fileio import write_json_atomic
 from pst.policies import Normalizer, make_policy
-from pst.train.checkpoint import CHECKPOINT_FORMAT, PREVIOUS_NAME, load_resumable, save_checkpoint, versions
+from pst.provenance import versions
+from pst.train.checkpoint import CHECKPOINT_FORMAT, PREVIOUS_NAME, load_resumable, save_checkpoint
 from pst.train.config import TrainConfig
 from pst.train.ema import EMA
 
@@ -198,6 +199,7 @@ def _train(
     }
     losses: list[float] = []
     start = 0
+    made_with = versions()
     # A damaged last.pt falls back to prev.pt, else the run starts again; both are logged.
     state = load_resumable(ckpt_path, ckpt_path.with_name(PREVIOUS_NAME), map_location=dev)
     if state is not None:
@@ -211,10 +213,12 @@ def _train(
             ema.load_state_dict(state["ema"])
         _set_rng(state["rng"], shuffle)
         start, losses = int(state["epoch"]), list(state["losses"])
+        if start >= config.epochs:  # finished before: its record names the code that trained it
+            made_with = state["versions"]
 
     record = {
         **identity,
-        "versions": versions(),
+        "versions": made_with,
         "device": str(dev),
         # The CPU the timings below come from (it feeds a GPU too).
         "cpu": cpu_summary(),
@@ -243,7 +247,7 @@ def _train(
                 "rng": _get_rng(shuffle),
                 "epoch": epoch,
                 "losses": list(losses),
-                "versions": versions(),
+                "versions": made_with,
             },
             ckpt_path,
             previous=ckpt_path.with_name(PREVIOUS_NAME),

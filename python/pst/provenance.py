@@ -1,5 +1,5 @@
-"""What a run records about the code and the machine that made it: package versions, the
-platform, the CPU (its timings mean nothing without it) and pst's git commit."""
+"""What a training and a run record about the code and the machine that made them: package
+versions, the platform, the CPU (its timings mean nothing without it) and pst's git commit."""
 
 from __future__ import annotations
 
@@ -7,16 +7,26 @@ import platform
 import subprocess
 from pathlib import Path
 
+CODE_KEYS = ("pst", "torch", "numpy", "python", "git", "native")
+"""The keys of `versions` that name code; the others (platform, cpu) name the machine."""
+
 
 def versions() -> dict[str, str]:
     """Versions of pst, torch, numpy and Python, the platform, the CPU (`pst.device.cpu_summary`),
     pst's git commit and the commit its native extension was built from (`native`: an extension
-    left from another commit shows), as recorded in results.json (and report.md's Versions line)."""
+    left from another commit shows), as recorded in a training's run.json and checkpoint and in
+    results.json (and report.md's Versions line)."""
+    import numpy as np
+    import torch
+
+    import pst
     from pst.device import cpu_summary
-    from pst.train.checkpoint import versions as train_versions
 
     return {
-        **train_versions(),
+        "pst": str(pst.__version__),
+        "torch": str(torch.__version__),
+        "numpy": str(np.__version__),
+        "python": platform.python_version(),
         "platform": platform.platform(),
         "cpu": cpu_summary(),
         "git": git_commit(),
