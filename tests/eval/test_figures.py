@@ -5,7 +5,7 @@ experiments with T2 at two λ or more, the paper's grid's first."""
 from __future__ import annotations
 
 from pst.eval.experiments import Experiment
-from pst.eval.figures import ablated, plot_lambda_ablations, policy_task_grid
+from pst.eval.figures import _seed_counts, ablated, plot_lambda_ablations, policy_task_grid
 
 
 def _experiment(env: str, policy: str, lams: list[float], in_figure: bool = True, epochs: int = 1) -> Experiment:
@@ -45,3 +45,12 @@ def test_the_ablation_keeps_two_lambdas_or_more_and_prefers_the_papers_grid():
 def test_no_ablation_no_figure(tmp_path):
     assert plot_lambda_ablations([_experiment("a", "mlp", [1])], tmp_path / "f.png") is None
     assert plot_lambda_ablations([_experiment("a", "mlp", [1, 2])], tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_panel_names_the_seeds_of_each_line_where_they_differ():
+    def records(space, seeds):
+        return [{"space": space, "lam": None, "seed": s, "split": "id"} for s in seeds]
+
+    drawn = {("P", None): "P", ("T1", None): "T1"}
+    assert _seed_counts(records("P", range(5)) + records("T1", range(3)), drawn) == "3-5"
+    assert _seed_counts(records("P", range(3)) + records("T1", range(3)), drawn) == "3"

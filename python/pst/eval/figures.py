@@ -134,6 +134,12 @@ def _grid_axes(plt, policies: list[str], columns: list[tuple], cells: dict, size
     return fig, axes
 
 
+def _seed_counts(records: list[dict], drawn: dict) -> str:
+    """The seeds behind each line of a panel: "5", or "3-5" where the lines have different counts."""
+    counts = sorted({len({r["seed"] for r in select(records, sp, lam)}) for sp, lam in drawn})
+    return str(counts[0]) if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+
+
 def plot_statistics(experiments: list[Experiment], path: str | os.PathLike) -> Path:
     """The paper's statistics figure: rows the policy classes, columns the tasks (and data), lines
     P, T1 and T2 (at each experiment's main λ): mean ± std of the final reward across seeds per
@@ -150,8 +156,8 @@ def plot_statistics(experiments: list[Experiment], path: str | os.PathLike) -> P
             chosen = {(sp, lam): (sp, SPACE_COLOURS.get(sp, "tab:gray")) for sp, lam in e.main_variants()}
             _draw_binned(ax, e.records, e.n_ood_bins, chosen)
             ax.text(
-                0.98, 0.96, f"{len(e.seeds)} seeds, {e.epochs} ep", ha="right", va="top", transform=ax.transAxes,
-                fontsize=8, color="0.4",
+                0.98, 0.96, f"{_seed_counts(e.records, chosen)} seeds, {e.epochs} ep", ha="right", va="top",
+                transform=ax.transAxes, fontsize=8, color="0.4",
             )  # fmt: skip
             if i == len(policies) - 1:
                 ax.set_xlabel("normalised distance from the ID manifold")
