@@ -65,13 +65,6 @@ _SAME += ("obs", "cloud", "ball")
 configuration has no `obs`, `cloud` or `ball`, as a base from before point clouds has none)."""
 
 
-def _made_by(results: dict[str, Any]) -> str:
-    """The commit(s) a run's trainings were made with (`pst.eval.report.made_by`)."""
-    from pst.eval.report import made_by
-
-    return " / ".join(sorted(made_by(results)))
-
-
 def _finished_base(path: Path, candidate: dict[str, Any]) -> dict[str, Any]:
     """The results of a finished base run at `path`, refused unless its task, policy class,
     starts, seeds and demonstrations are the `candidate` configuration's (`RunConfig.to_dict`)."""
@@ -136,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         base = _run(args.out / "base", make_run_config(**common))
     cand = _run(args.out / "candidate", cand_cfg)
 
-    from pst.eval.report import reward_digits
+    from pst.eval.report import reward_digits, trained_commits
 
     rows = compare(base, cand)
     digits = reward_digits(base["summary"])
@@ -144,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     cand_epochs, cand_sched = cand["config"]["train"]["epochs"], cand["config"]["train"]["policy"]["lr_schedule"]
     print(f"{args.env} {args.policy}, validation starts (seed {args.starts_seed}), final reward, mean ± std over seeds")
     print(
-        f"base: {base_epochs} epochs, {base_sched} (git {_made_by(base)}); candidate: {cand_epochs} epochs, {cand_sched} (git {_made_by(cand)})"
+        f"base: {base_epochs} epochs, {base_sched} (git {trained_commits(base)}); candidate: {cand_epochs} epochs, {cand_sched} (git {trained_commits(cand)})"
     )
     width = digits + 10
     print(f"{'space':8s}{'split':6s}{'base':^{2 * width}s}{'candidate':^{2 * width}s}  holds")
@@ -157,8 +150,8 @@ def main(argv: list[str] | None = None) -> int:
         "env": args.env,
         "policy": args.policy,
         "starts_seed": args.starts_seed,
-        "base": {"epochs": base_epochs, "lr_schedule": base_sched, "git": _made_by(base)},
-        "candidate": {"epochs": cand_epochs, "lr_schedule": cand_sched, "git": _made_by(cand)},
+        "base": {"epochs": base_epochs, "lr_schedule": base_sched, "git": trained_commits(base)},
+        "candidate": {"epochs": cand_epochs, "lr_schedule": cand_sched, "git": trained_commits(cand)},
         "rule": "the candidate's mean final reward >= the base's mean - the base's std across seeds",
         "rows": rows,
         "holds": all(r["holds"] for r in rows),

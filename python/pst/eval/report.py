@@ -35,6 +35,12 @@ def made_by(results: dict[str, Any], key: str = "trained_with") -> dict[str, lis
     return by_commit
 
 
+def trained_commits(results: dict[str, Any]) -> str:
+    """`made_by`'s commits of the trainings on one line ("a / b"), as the sweep index and the
+    recipe comparison record them."""
+    return " / ".join(sorted(made_by(results)))
+
+
 def real_world_markdown(records: list[dict]) -> str:
     """The paper's real-world metrics as its table lays them out: one column per space, one row
     per metric. First ID and OOD weighted equally (the mean of the two splits' means: the paper's

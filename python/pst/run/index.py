@@ -128,10 +128,10 @@ def damaged_results(run_dir: Path) -> str | None:
 def mark_done(entry: dict[str, Any], run_dir: Path) -> None:
     """Record in the index `entry` that its run finished, with the versions its results.json holds
     and the commit(s) its trainings were made with."""
-    from pst.eval.report import made_by
+    from pst.eval.report import trained_commits
 
     results = json.loads((run_dir / RESULTS).read_text())
-    entry.update(state="done", versions=results.get("versions"), git=" / ".join(sorted(made_by(results))))
+    entry.update(state="done", versions=results.get("versions"), git=trained_commits(results))
     entry.pop("error", None)
 
 
