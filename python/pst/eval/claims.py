@@ -305,7 +305,7 @@ def _large_lam_t1(exp: Experiment) -> list[Comparison]:
 
 def _large_lam_ood(exp: Experiment) -> list[Comparison]:
     """The DP's T2 at its largest λ above the reference against T2 at the reference (for the
-    DP on PushT: the auto λ, 248 px, against the paper's 150)."""
+    DP on PushT: its ablation's 500 px against the paper's 150)."""
     ref = reference_lam(exp)
     above = [lam for lam in exp.lams if ref is not None and lam > ref]
     if not above or exp.policy != "diffusion":
