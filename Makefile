@@ -15,7 +15,10 @@ help:  ## this list
 install:  ## install pst and its dependencies (builds the Rust extension), with the test, bench and lint tools
 	$(PYTHON) -m pip install "./crates/pst-py[test,bench,lint]"
 
+# --no-build-isolation builds with this environment's maturin, which `make install` does not bring
+# (pip builds that wheel in an isolated environment): install it first, as pyproject.toml pins it.
 develop:  ## editable install for development: re-run after changing Rust code
+	$(PYTHON) -m pip install --quiet "maturin>=1.7,<2"
 	$(PYTHON) -m pip install --no-build-isolation --no-deps -e ./crates/pst-py
 
 test: test-rust test-python  ## the default suite: cargo test and pytest without the tests marked slow

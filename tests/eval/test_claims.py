@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from pst.eval.claims import REGIONS, check_claims, compare, decide, rule_rows, welch_interval
+from pst.eval.claims import check_claims
 from pst.eval.experiments import group_experiments
+from pst.eval.verdicts import REGIONS, compare, decide, rule_rows, welch_interval
 
 from tests.run.test_job import ReachTask
 
@@ -251,3 +252,165 @@ def test_a_sweep_runs_auto_lam_is_the_main_lam():
     assert experiment.main_lam == 40.0
     (t2_vs_p,) = {c.key: c for c in check_claims([experiment])}["t2-vs-p"].comparisons
     assert t2_vs_p.what.startswith("T2 λ=40 − P")
+
+
+# The two verdict sets: the paper's claims at the paper's settings, and pst's extension.
+
+
+def _on(env: str, payload: dict, profile: str = "default") -> dict:
+    payload["config"] = {**payload["config"], "env": env, "profile": profile}
+    return payload
+
+
+def _solved(payload: dict, shares: dict[int, tuple[float, float]]) -> dict:
+    """`payload` with each seed's ID and OOD starts solved in the given shares (of N_ID, N_OOD)."""
+    for r in payload["episodes"]:
+        share = shares[r["seed"]][r["split"] == "ood"]
+        index = r["start"] - (N_ID if r["split"] == "ood" else 0)
+        r["success"] = index < round(share * (N_OOD if r["split"] == "ood" else N_ID))
+    return payload
+
+
+def test_the_paper_set_compares_t2_at_the_papers_lambda_and_pst_at_the_auto_one():
+    from pst.eval.claims import PAPER, PST
+
+    auto = _results("mlp", "T2", 40.0, _seeds([-10, -11, -12], [-20, -21, -22]))
+    auto["config"]["auto_lam"] = 40.0
+    runs = [
+        ("p", _results("mlp", "P", None, _seeds([-10, -12, -11], [-90, -92, -91]))),
+        ("t1", _results("mlp", "T1", None, _seeds([-10, -12, -11], [-60, -62, -61]))),
+        ("t2-15", _results("mlp", "T2", 15.0, _seeds([-10, -12, -11], [-80, -81, -82]))),
+        ("t2-auto", auto),
+    ]
+    experiments = group_experiments(runs, {"toy-reach": ReachTask()})
+    at_paper = {c.key: c for c in check_claims(experiments, PAPER)}
+    at_pst = {c.key: c for c in check_claims(experiments, PST)}
+    assert [c.what for c in at_paper["t2-vs-t1"].comparisons] == ["T2 λ=15 − T1, OOD"]
+    assert [c.what for c in at_pst["t2-vs-t1"].comparisons] == ["T2 λ=40 − T1, OOD"]
+    # T2 at the paper's 15 is 20 below T1 OOD, at the auto 40 it is 40 above: the sign turns.
+    assert (at_paper["t2-vs-t1"].verdict, at_pst["t2-vs-t1"].verdict) == ("does not hold", "holds")
+    # Without a T2 at the paper's λ, the paper set's T2 comparisons are not measured, not replaced.
+    no_paper_lam = group_experiments([runs[0], runs[1], runs[3]], {"toy-reach": ReachTask()})
+    assert {c.key: c for c in check_claims(no_paper_lam, PAPER)}["t2-vs-p"].verdict == "not measured"
+
+
+def test_an_existential_claim_holds_where_one_task_of_three_shows_it():
+    from pst.eval.claims import PAPER, PST
+
+    runs = []
+    # T1 above P OOD on one task; below it by far on the other two.
+    for env, t1_ood in (("task-a", -50.0), ("task-b", -150.0), ("task-c", -150.0)):
+        runs += [
+            (f"{env}-p", _on(env, _results("mlp", "P", None, _seeds([-10, -12, -11], [-100, -102, -101])))),
+            (f"{env}-t1", _on(env, _results("mlp", "T1", None, _seeds([-10, -12, -11], [t1_ood, t1_ood - 1, t1_ood - 2])))),
+        ]  # fmt: skip
+    tasks = {env: ReachTask() for env in ("task-a", "task-b", "task-c")}
+    experiments = group_experiments(runs, tasks)
+    paper, pst = (next(c for c in check_claims(experiments, s) if c.key == "t1-vs-p") for s in (PAPER, PST))
+    assert [c.verdict for c in paper.comparisons] == ["holds", "does not hold", "does not hold"]
+    assert (paper.quantifier, paper.verdict) == ("some", "holds")
+    assert (pst.quantifier, pst.verdict) == ("every", "does not hold")
+    # Where no task shows it, the existential claim does not hold either.
+    none = group_experiments(runs[2:], tasks)
+    assert next(c for c in check_claims(none, PAPER) if c.key == "t1-vs-p").verdict == "does not hold"
+
+
+def test_a_pusht_only_claim_is_tested_on_pusht_alone_in_the_paper_set():
+    from pst.eval.claims import PAPER, PST, PUSHT_TASK
+
+    # The DP's T2 solves most starts on PushT (6 seeds: 2 ID and 3 OOD starts each); on another
+    # task T2 solves fewer than P.
+    most = {s: (1.0, 1.0) for s in range(6)} | {4: (0.5, 1.0), 5: (1.0, 2 / 3)}
+    few = {s: (0.0, 0.0) for s in range(6)} | {4: (0.5, 0.0), 5: (0.0, 1 / 3)}
+    rewards = _seeds([-1, -2, -3, -2, -1, -3], [-5, -6, -7, -6, -5, -7])
+    runs = []
+    for env, t2, p in ((PUSHT_TASK, most, few), ("task-b", few, most)):
+        runs += [
+            (f"{env}-p", _on(env, _solved(_results("diffusion", "P", None, rewards), p))),
+            (f"{env}-t2", _on(env, _solved(_results("diffusion", "T2", 15.0, rewards), t2))),
+        ]
+    experiments = group_experiments(runs, {PUSHT_TASK: ReachTask(), "task-b": ReachTask()})
+    paper = {c.key: c for c in check_claims(experiments, PAPER)}["dp-heatmap"]
+    pst = {c.key: c for c in check_claims(experiments, PST)}["dp-heatmap"]
+    # The paper's: on PushT, more than half of the ID and of the OOD starts solved by T2.
+    assert [c.where for c in paper.comparisons] == [f"{PUSHT_TASK} · DP"] * 2
+    assert [c.against for c in paper.comparisons] == [0.5, 0.5] and paper.strict == "holds"
+    # pst's: T2 − P on every task, which task-b refutes.
+    assert {c.where for c in pst.comparisons} == {f"{PUSHT_TASK} · DP", "task-b · DP"}
+    assert pst.strict == "does not hold"
+
+
+def test_the_paper_set_takes_the_paper_profile_runs_where_they_are_complete():
+    from pst.eval.claims import PAPER, PST, set_experiments
+
+    def space_runs(profile: str, ood: float, spaces=("P", "T1", "T2")) -> list:
+        lams = {"P": None, "T1": None, "T2": 15.0}
+        return [
+            (f"{profile}-{s}", _on("toy-reach", _results("mlp", s, lams[s], _seeds([-10, -12, -11], [ood, ood - 1, ood - 2])), profile))
+            for s in spaces
+        ]  # fmt: skip
+
+    default = space_runs("default", -50.0)
+    tasks = {"toy-reach": ReachTask()}
+    complete = group_experiments(default + space_runs("paper", -40.0), tasks)
+    assert [e.profile for e in set_experiments(complete, PST)] == ["default"]  # the figure's: the first of two alike
+    assert [e.profile for e in set_experiments(complete, PAPER)] == ["paper"]
+    # A paper-profile experiment without T2 at the paper's λ does not replace the default one.
+    partial = group_experiments(default + space_runs("paper", -40.0, ("P", "T1")), tasks)
+    assert [e.profile for e in set_experiments(partial, PAPER)] == ["default"]
+
+
+def test_one_sample_comparisons_are_scipys_t_interval():
+    from scipy import stats
+
+    a = np.array([0.6, 0.7, 0.9])
+    c = compare("x", "y", "better", a, 0.5, margin=0.1)
+    ci = stats.ttest_1samp(a, 0.5).confidence_interval(0.95)
+    assert c.against == 0.5 and c.b.size == 0
+    assert (c.diff, c.lo, c.hi) == pytest.approx((a.mean() - 0.5, ci.low - 0.5, ci.high - 0.5))
+
+
+@pytest.mark.parametrize("kind, end, at, verdict", BOUNDARY_CASES)
+def test_the_p_values_give_the_intervals_verdicts(kind, end, at, verdict):
+    # p-values of the two conclusions reproduce `decide` at every boundary (so Holm adjusts the
+    # same tests the interval makes).
+    c = compare("x", "y", kind, _interval_with(end, at), B, margin=1.0)
+    inside, outside = c.p_values(1.0)
+    alpha = 0.025
+    assert ("holds" if inside < alpha else "does not hold" if outside < alpha else "inconclusive") == verdict
+
+
+def test_holm_keeps_a_lone_verdict_and_tightens_a_family():
+    from pst.eval.verdicts import holm
+
+    # An interval whose low end is just above δ: holds alone; in a family of 20 such, Holm needs
+    # every p under 0.025 / 20 and the marginal ones fall to inconclusive.
+    marginal = compare("x", "y", "better", _interval_with("lo", 1.0 + 1e-3), B, margin=1.0)
+    (alone,) = holm([marginal])
+    assert (alone.verdict, alone.holm) == ("holds", "holds")
+    sure = compare("x", "y", "better", B + 50.0, B, margin=1.0)
+    family = holm([marginal] * 19 + [sure])
+    assert [c.holm for c in family] == ["inconclusive"] * 19 + ["holds"]
+    # Comparisons without an interval keep their verdict and stay out of the family.
+    missing = compare("x", "y", "better", None, B, margin=1.0)
+    assert holm([missing, marginal])[0].holm == "not measured" and holm([missing, marginal])[1].holm == "holds"
+
+
+def test_seeds_to_decide_is_where_the_interval_first_decides():
+    from scipy import stats
+
+    a, b = np.array([3.0, 5.0, 1.0]), np.array([0.0, 1.0, 2.0])  # diff 2, δ 1: inconclusive at 3 seeds
+    c = compare("x", "y", "better", a, b, margin=1.0)
+    assert c.verdict == "inconclusive"
+    n = c.seeds_to_decide()
+    assert n is not None and n > 3
+
+    def decided(k: int) -> bool:
+        se = np.sqrt((a.var(ddof=1) + b.var(ddof=1)) / k)
+        df = (a.var(ddof=1) + b.var(ddof=1)) ** 2 / ((a.var(ddof=1) ** 2 + b.var(ddof=1) ** 2) / (k - 1))
+        return 2.0 - stats.t.ppf(0.975, df) * se > 1.0
+
+    assert decided(n) and not decided(n - 1)
+    assert compare("x", "y", "better", B + 50.0, B, margin=1.0).seeds_to_decide() == 3  # decided already
+    # A difference on the boundary never decides.
+    assert compare("x", "y", "better", B + 1.0, B, margin=1.0).seeds_to_decide() is None

@@ -49,14 +49,13 @@ def test_the_committed_report_is_what_pst_report_gives(monkeypatch):
     # its text and claims.json are regenerated here (the figures are not drawn, only named).
     import json
 
-    from pst.eval.claims import check_claims
     from pst.eval.experiments import load_experiments
-    from pst.eval.report import claims_json, render_experiments
+    from pst.eval.report import check_every_set, claims_json, render_experiments
 
     monkeypatch.chdir(ROOT)
     report = ROOT / "docs" / "report"
     experiments = load_experiments(["docs/runs"])
-    claims = check_claims(experiments)
+    claims = check_every_set(experiments)
 
     def drawn(name: str) -> dict[str, str]:
         return {name.removesuffix(".png").rsplit("-", 1)[-1]: name} if (report / name).is_file() else {}

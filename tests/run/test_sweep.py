@@ -211,7 +211,9 @@ def test_pst_report_over_a_sweep(pool_sweep, tmp_path, capsys):
     out = tmp_path / "report"
     assert main(["report", str(runs), "--out", str(out)]) == 0
     assert "report.md" in capsys.readouterr().out
-    claims = {c["key"]: c for c in json.loads((out / "claims.json").read_text())}
+    by_set = json.loads((out / "claims.json").read_text())
+    assert list(by_set) == ["paper", "pst"]
+    claims = {c["key"]: c for c in by_set["pst"]["claims"]}
     # P and T2 ran (two seeds each) on two tasks; T1 and the DP did not: measured where there
     # are runs, never guessed.
     assert claims["t2-vs-t1"]["verdict"] == "not measured" and claims["dp-vs-mlp"]["verdict"] == "not measured"

@@ -1,189 +1,28 @@
 """The paper's claims, each checked on pst's runs with a confidence interval across seeds.
 
-A comparison is a difference of means, `A − B`, between two groups of per-seed values (each
-training seed's mean, over its episodes of the compared starts, of the final reward, or of the
-metric the claim is about). Its 95% confidence interval `[lo, hi]` is Welch's t interval
-(unequal variances, Welch–Satterthwaite degrees of freedom); the groups are independent
-trainings, so no pairing is assumed. It needs two seeds on each side, else the comparison is
-`not measured`; where neither side varies across seeds the interval is undefined and the
-comparison `inconclusive`. A bootstrap was not used: with 3 to 8 seeds per group its intervals
-are too narrow (a resample of 3 values has at most 10 distinct means).
-
-**The rule.** Each kind of claim is a region of `A − B` at a margin `δ` (`REGIONS`):
-
-    at least   A ≥ B   A − B > −δ        (A not worse than B by more than δ)
-    similar    A ≈ B   −δ < A − B < δ    (within δ of each other)
-    better     A > B   A − B > δ         (A better by more than δ)
-    worse      A < B   A − B < −δ        (A worse by more than δ)
-
-A comparison **holds** where its interval lies inside the region, **does not hold** where it
-lies wholly outside, and is **inconclusive** where it straddles a boundary (the seeds cannot
-tell). Every verdict is given twice: at `δ = 0` (the interval alone; *similar* can then only
-fail) and at the task's practical margin `TaskSpec.margin` (10% of what the task calls success,
-in the reward's unit: `margin_of`). A claim holds where all of its measured comparisons hold,
-does not hold where any does not, and is `not measured` where its data (a space, a policy
-class, a λ ablation, two seeds) is absent: never guessed.
+Every claim is a set of comparisons (`pst.eval.verdicts`: each a difference A − B of per-seed
+means with its Welch interval, a verdict at δ = 0 and at the task's δ, Holm-adjusted over its
+verdict set). The claims are checked in two verdict sets (`VERDICT_SETS`): **the paper's claims
+at the paper's settings** (`PAPER`: T2 at each task's paper λ, each claim in the paper's own
+scope, the paper-profile runs where they exist) and **pst's extension** (`PST`: T2 at the λ chosen
+from the demonstrations, every claim on every task).
 """
 
 from __future__ import annotations
 
-import math
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 import numpy as np
 
 from pst.eval.experiments import Experiment
 from pst.eval.records import REAL_WORLD_TASK
-
-Kind = Literal["at least", "similar", "better", "worse"]
-Verdict = Literal["holds", "does not hold", "inconclusive", "not measured"]
-VERDICTS: tuple[Verdict, ...] = ("holds", "does not hold", "inconclusive", "not measured")
-LEVEL = 0.95
-
-REGIONS: dict[Kind, tuple[float, float]] = {
-    "at least": (-1.0, math.inf),
-    "similar": (-1.0, 1.0),
-    "better": (1.0, math.inf),
-    "worse": (-math.inf, -1.0),
-}
-"""Each kind's region of `A − B`: the open interval between its bounds, in units of δ."""
-
-CLAIMED: dict[Kind, str] = {"at least": "A ≥ B", "similar": "A ≈ B", "better": "A > B", "worse": "A < B"}
+from pst.eval.verdicts import Comparison, Kind, Quantifier, Verdict, aggregate, compare, holm
 
 SHARE_MARGIN = 0.1
 """δ of a comparison of shares of starts (the DP heat map's): 10 percentage points, 10% of a
 share's whole range as the tasks' δ is 10% of what they call success."""
-
-
-def region(kind: Kind, margin: float) -> tuple[float, float]:
-    """The open interval of `A − B` in which `kind` holds at margin `margin` (`REGIONS`)."""
-    low, high = REGIONS[kind]
-    return (low * margin if math.isfinite(low) else low, high * margin if math.isfinite(high) else high)
-
-
-def decide(kind: Kind, lo: float, hi: float, margin: float) -> Verdict:
-    """The verdict of an interval `[lo, hi]` of `A − B` on a claim of `kind` at `margin`: holds
-    inside the region, does not hold wholly outside it, inconclusive across a boundary."""
-    low, high = region(kind, margin)
-    if low < lo and hi < high:
-        return "holds"
-    if hi < low or lo > high:
-        return "does not hold"
-    return "inconclusive"
-
-
-def _bound(multiple: float) -> str:
-    return {-1.0: "−δ", 1.0: "δ"}[multiple]
-
-
-def rule_rows() -> list[tuple[Kind, str, str, str, str]]:
-    """Per kind: the claim, its region, when it holds and when it does not, in words, written
-    from `REGIONS` (so the prose of SWEEPS.md and report.md is the rule `decide` applies)."""
-    rows: list[tuple[Kind, str, str, str, str]] = []
-    for kind, (low, high) in REGIONS.items():
-        lows, highs = ([_bound(low)] if math.isfinite(low) else []), ([_bound(high)] if math.isfinite(high) else [])
-        inside = [f"{b} < A − B" for b in lows] + [f"A − B < {b}" for b in highs]
-        holds = [f"lo > {b}" for b in lows] + [f"hi < {b}" for b in highs]
-        fails = [f"hi < {b}" for b in lows] + [f"lo > {b}" for b in highs]
-        rows.append((kind, CLAIMED[kind], " and ".join(inside), " and ".join(holds), " or ".join(fails)))
-    return rows
-
-
-def rule_text() -> str:
-    """The rule as a Markdown table (`rule_rows`)."""
-    lines = ["| kind | claim | region of A − B | holds if | does not hold if |", "|---|---|---|---|---|"]
-    lines += ["| " + " | ".join(row) + " |" for row in rule_rows()]
-    return "\n".join(lines)
-
-
-@dataclass(frozen=True)
-class Comparison:
-    """One test of a claim: `a` against `b` (per-seed values), with its interval and verdicts.
-
-    Attributes:
-        where: the experiment (task · policy) compared in.
-        what: `A − B` in words, e.g. `T2 − T1, OOD`.
-        kind: the relation claimed between A and B.
-        a, b: per-seed means of the compared metric; empty where not measured.
-        margin: the practical δ, in the metric's unit; None where the task (and so δ) is unknown.
-        diff, lo, hi: `mean(a) − mean(b)` and its 95% Welch interval; None where not measured
-            (lo, hi also where neither side varies).
-        strict: the verdict at δ = 0.
-        verdict: the verdict at `margin`.
-        note: why a comparison is not measured or inconclusive without an interval.
-    """
-
-    where: str
-    what: str
-    kind: Kind
-    a: np.ndarray
-    b: np.ndarray
-    margin: float | None
-    diff: float | None
-    lo: float | None
-    hi: float | None
-    strict: Verdict
-    verdict: Verdict
-    note: str = ""
-
-    def at(self, margin: float | None) -> Verdict:
-        """The verdict at another margin (the same interval)."""
-        if self.lo is None or self.hi is None:
-            return self.strict
-        return "not measured" if margin is None else decide(self.kind, self.lo, self.hi, margin)
-
-
-def welch_interval(a: np.ndarray, b: np.ndarray, level: float = LEVEL) -> tuple[float, float, float]:
-    """`mean(a) − mean(b)` and its Welch t confidence interval at `level`; two values per side at
-    least, and a spread on one side at least (else the interval is undefined: ValueError)."""
-    from scipy import stats
-
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    if a.size < 2 or b.size < 2:
-        raise ValueError(f"a, b: need at least 2 values per side, got {a.size} and {b.size}")
-    diff = float(a.mean() - b.mean())
-    va, vb = a.var(ddof=1) / a.size, b.var(ddof=1) / b.size
-    se = float(np.sqrt(va + vb))
-    if se == 0.0:
-        raise ValueError("a, b: neither side varies; the interval is undefined")
-    df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
-    half = float(stats.t.ppf(0.5 + level / 2, df)) * se
-    return diff, diff - half, diff + half
-
-
-def compare(
-    where: str, what: str, kind: Kind, a: np.ndarray | None, b: np.ndarray | None, margin: float | None
-) -> Comparison:
-    """A comparison of per-seed values `a` and `b`; None or fewer than 2 values: not measured;
-    no spread on either side: inconclusive (equal seeds do not make a difference certain)."""
-    empty = np.zeros(0)
-    missing: Verdict = "not measured"
-    if a is None or b is None:
-        return Comparison(where, what, kind, empty, empty, margin, None, None, None, missing, missing, "no data")
-    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    if a.size < 2 or b.size < 2:
-        note = f"{min(a.size, b.size)} seed(s); needs 2 per side"
-        return Comparison(where, what, kind, a, b, margin, None, None, None, missing, missing, note)
-    if a.var() == 0.0 and b.var() == 0.0:
-        note = "no spread across seeds on either side: no interval"
-        diff = float(a.mean() - b.mean())
-        return Comparison(where, what, kind, a, b, margin, diff, None, None, "inconclusive", "inconclusive", note)
-    diff, lo, hi = welch_interval(a, b)
-    practical: Verdict = "not measured" if margin is None else decide(kind, lo, hi, margin)
-    note = "" if margin is not None else "no margin: pst has no such task"
-    return Comparison(where, what, kind, a, b, margin, diff, lo, hi, decide(kind, lo, hi, 0.0), practical, note)
-
-
-def aggregate(verdicts: Sequence[Verdict]) -> Verdict:
-    """A claim's verdict from its comparisons' (module docstring)."""
-    measured = [v for v in verdicts if v != "not measured"]
-    if not measured:
-        return "not measured"
-    if "does not hold" in measured:
-        return "does not hold"
-    return "holds" if all(v == "holds" for v in measured) else "inconclusive"
 
 
 @dataclass(frozen=True)
@@ -195,22 +34,29 @@ class Claim:
         text: the claim, as the paper makes it (its section in brackets).
         comparisons: every comparison made; none where nothing could be measured.
         scope: what the comparisons need, said when there are none.
+        quantifier: `every` comparison must hold, or `some` (an existential claim).
     """
 
     key: str
     text: str
     comparisons: tuple[Comparison, ...]
     scope: str
+    quantifier: Quantifier = "every"
 
     @property
     def verdict(self) -> Verdict:
         """At each comparison's practical margin."""
-        return aggregate([c.verdict for c in self.comparisons])
+        return aggregate([c.verdict for c in self.comparisons], self.quantifier)
 
     @property
     def strict(self) -> Verdict:
         """At δ = 0."""
-        return aggregate([c.strict for c in self.comparisons])
+        return aggregate([c.strict for c in self.comparisons], self.quantifier)
+
+    @property
+    def holm(self) -> Verdict:
+        """At each comparison's practical margin, Holm-adjusted over the verdict set."""
+        return aggregate([c.holm or c.verdict for c in self.comparisons], self.quantifier)
 
 
 def margin_of(exp: Experiment) -> float | None:
@@ -219,15 +65,30 @@ def margin_of(exp: Experiment) -> float | None:
     return None if exp.task is None else exp.task.spec.margin
 
 
-def _spaces(exp: Experiment) -> dict[str, float | None]:
-    """P, T1 and T2 (at the experiment's main λ) where present: space to λ."""
+def paper_lam(exp: Experiment) -> float | None:
+    """The paper's λ for `exp`'s task (`TaskSpec.default_lam`: PushT 150 px, PickPlace 0.1 m,
+    Assembly 0.2 m, aloha-pusht 0.225 m) where T2 ran at it; else None."""
+    lam = exp.task.spec.default_lam if exp.task is not None else None
+    return lam if lam in exp.lams else None
+
+
+Lam = Callable[[Experiment], float | None]
+"""Which λ's T2 a verdict set compares: `paper_lam` or the experiment's main λ."""
+
+
+def _main_lam(exp: Experiment) -> float | None:
+    return exp.main_lam
+
+
+def _spaces(exp: Experiment, lam: float | None) -> dict[str, float | None]:
+    """P, T1 and T2 (at `lam`) where present: space to λ."""
     present = {(r["space"], r["lam"]) for r in exp.records}
     out: dict[str, float | None] = {}
     for space in ("P", "T1"):
         if (space, None) in present:
             out[space] = None
-    if exp.main_lam is not None and ("T2", exp.main_lam) in present:
-        out["T2"] = exp.main_lam
+    if lam is not None and ("T2", lam) in present:
+        out["T2"] = lam
     return out
 
 
@@ -251,30 +112,34 @@ def _pairs(
     ]
 
 
-def _id_similar(exp: Experiment) -> list[Comparison]:
-    s = _spaces(exp)
+Comparisons = Callable[[Experiment, "float | None"], list[Comparison]]
+"""A claim's comparisons in one experiment, T2 at the given λ."""
+
+
+def _id_similar(exp: Experiment, lam: float | None) -> list[Comparison]:
+    s = _spaces(exp, lam)
     names = list(s)
     pairs = [(a, s[a], b, s[b]) for i, a in enumerate(names) for b in names[i + 1 :]]
     return _pairs(exp, "similar", "id", pairs)
 
 
-def _degrades(exp: Experiment) -> list[Comparison]:
+def _degrades(exp: Experiment, lam: float | None) -> list[Comparison]:
     return [
         compare(
             exp.label,
-            f"{_label(space, lam)}: farthest OOD bin − ID",
+            f"{_label(space, lam_)}: farthest OOD bin − ID",
             "worse",
-            exp.per_seed_bin(space, lam, -1),
-            exp.per_seed(space, lam, "id"),
+            exp.per_seed_bin(space, lam_, -1),
+            exp.per_seed(space, lam_, "id"),
             margin_of(exp),
         )
-        for space, lam in _spaces(exp).items()
+        for space, lam_ in _spaces(exp, lam).items()
     ]
 
 
-def _at_least(a: str, b: str) -> Callable[[Experiment], list[Comparison]]:
-    def comparisons(exp: Experiment) -> list[Comparison]:
-        s = _spaces(exp)
+def _at_least(a: str, b: str) -> Comparisons:
+    def comparisons(exp: Experiment, lam: float | None) -> list[Comparison]:
+        s = _spaces(exp, lam)
         return _pairs(exp, "at least", "ood", [(a, s[a], b, s[b])]) if a in s and b in s else []
 
     return comparisons
@@ -287,36 +152,36 @@ def reference_lam(exp: Experiment) -> float | None:
     return paper if paper in exp.lams else exp.main_lam
 
 
-def _small_lam(exp: Experiment) -> list[Comparison]:
+def _small_lam(exp: Experiment, lam: float | None) -> list[Comparison]:
     ref = reference_lam(exp)
-    below = [lam for lam in exp.lams if ref is not None and lam < ref]
+    below = [x for x in exp.lams if ref is not None and x < ref]
     return _pairs(exp, "worse", "id", [("T2", below[0], "T2", ref)]) if below else []
 
 
-def _large_lam_t1(exp: Experiment) -> list[Comparison]:
-    """T2 at its largest λ above every chosen one (the main and the paper's: λ growing towards
+def _large_lam_t1(exp: Experiment, lam: float | None) -> list[Comparison]:
+    """T2 at its largest λ above every chosen one (the set's and the paper's: λ growing towards
     ∞) against T1."""
-    chosen = [lam for lam in (exp.main_lam, reference_lam(exp)) if lam is not None]
-    above = [lam for lam in exp.lams if chosen and lam > max(chosen)]
-    if not above or "T1" not in _spaces(exp):
+    chosen = [x for x in (lam, reference_lam(exp)) if x is not None]
+    above = [x for x in exp.lams if chosen and x > max(chosen)]
+    if not above or "T1" not in _spaces(exp, lam):
         return []
     return _pairs(exp, "similar", "ood", [("T2", above[-1], "T1", None)])
 
 
-def _large_lam_ood(exp: Experiment) -> list[Comparison]:
+def _large_lam_ood(exp: Experiment, lam: float | None) -> list[Comparison]:
     """The DP's T2 at its largest λ above the reference against T2 at the reference (for the
     DP on PushT: its ablation's 500 px against the paper's 150)."""
     ref = reference_lam(exp)
-    above = [lam for lam in exp.lams if ref is not None and lam > ref]
+    above = [x for x in exp.lams if ref is not None and x > ref]
     if not above or exp.policy != "diffusion":
         return []
     pair = [("T2", above[-1], "T2", ref)]
     return _pairs(exp, "worse", "ood", pair) + _pairs(exp, "similar", "id", pair)
 
 
-def _dp_heatmap(exp: Experiment) -> list[Comparison]:
+def _dp_heatmap(exp: Experiment, lam: float | None) -> list[Comparison]:
     """The share of OOD starts a DP solves (the task's success at the last step), T2 − P."""
-    s = _spaces(exp)
+    s = _spaces(exp, lam)
     if exp.policy != "diffusion" or "T2" not in s or "P" not in s:
         return []
     return [
@@ -331,6 +196,28 @@ def _dp_heatmap(exp: Experiment) -> list[Comparison]:
     ]
 
 
+MOST = 0.5
+""""Most initial states": more than half of them."""
+
+
+def _dp_most(exp: Experiment, lam: float | None) -> list[Comparison]:
+    """The share of ID and of OOD starts the DP in T2 solves, against half of them."""
+    s = _spaces(exp, lam)
+    if exp.policy != "diffusion" or "T2" not in s:
+        return []
+    return [
+        compare(
+            exp.label,
+            f"{_label('T2', s['T2'])}: share of {split.upper()} starts solved − {MOST:g}",
+            "better",
+            exp.per_seed("T2", s["T2"], split, "success"),
+            MOST,
+            SHARE_MARGIN,
+        )
+        for split in ("id", "ood")
+    ]
+
+
 def _moved(exp: Experiment, space: str, lam: float | None) -> np.ndarray | None:
     """Each seed's distance moved towards the goal, its ID and OOD means weighted equally (the
     paper's 15 + 15 real-world rollouts)."""
@@ -338,9 +225,9 @@ def _moved(exp: Experiment, space: str, lam: float | None) -> np.ndarray | None:
     return None if id_ is None or ood is None else (id_ + ood) / 2
 
 
-def _real(pairs: Sequence[tuple[str, str, Kind]]) -> Callable[[Experiment], list[Comparison]]:
-    def comparisons(exp: Experiment) -> list[Comparison]:
-        s = _spaces(exp)
+def _real(pairs: Sequence[tuple[str, str, Kind]]) -> Comparisons:
+    def comparisons(exp: Experiment, lam: float | None) -> list[Comparison]:
+        s = _spaces(exp, lam)
         if exp.env != REAL_WORLD_TASK or exp.policy != "diffusion":
             return []
         return [
@@ -359,12 +246,12 @@ def _real(pairs: Sequence[tuple[str, str, Kind]]) -> Callable[[Experiment], list
     return comparisons
 
 
-def _dp_better(experiments: Sequence[Experiment]) -> list[Comparison]:
+def _dp_better(experiments: Sequence[Experiment], lam_of: Lam) -> list[Comparison]:
     """DP − MLP in distribution, per space, where both classes ran on the same data and starts."""
     out = []
-    for mlp in (e for e in experiments if e.policy == "mlp" and e.in_figure):
-        for dp in (e for e in experiments if e.policy == "diffusion" and e.in_figure and e.data_key == mlp.data_key):
-            s_mlp, s_dp = _spaces(mlp), _spaces(dp)
+    for mlp in (e for e in experiments if e.policy == "mlp"):
+        for dp in (e for e in experiments if e.policy == "diffusion" and e.data_key == mlp.data_key):
+            s_mlp, s_dp = _spaces(mlp, lam_of(mlp)), _spaces(dp, lam_of(dp))
             for space in (x for x in s_dp if x in s_mlp):
                 out.append(
                     compare(
@@ -379,93 +266,208 @@ def _dp_better(experiments: Sequence[Experiment]) -> list[Comparison]:
     return out
 
 
-PER_EXPERIMENT: tuple[tuple[str, str, Callable[[Experiment], list[Comparison]], str], ...] = (
-    (
+PUSHT_TASK = "rust-pusht"
+"""The task of the paper's heat-map and λ-ablation figures (its only task there)."""
+
+
+@dataclass(frozen=True)
+class ClaimSpec:
+    """A claim of the paper: its text, its comparisons in one experiment, and how the paper
+    scopes it (`paper_tasks`, `paper_quantifier`; pst's extension tests every task, every
+    comparison), where the paper's wording asks for another test (`paper_text`, `paper_test`)."""
+
+    key: str
+    text: str
+    test: Comparisons | None
+    """None: a comparison across experiments (`dp-vs-mlp`), made by `check_claims` itself."""
+    scope: str
+    paper_tasks: tuple[str, ...] | None = None
+    """The tasks the paper makes the claim on; None: every task."""
+    paper_quantifier: Quantifier = "every"
+    paper_text: str | None = None
+    paper_test: Comparisons | None = None
+
+
+PUSHT_ONLY = (PUSHT_TASK,)
+
+CLAIMS: tuple[ClaimSpec, ...] = (
+    ClaimSpec(
         "id-similar",
         "For both policy types, the in-distribution performance is similar in all three problem spaces "
         "(Main Results)",
         _id_similar,
         "two of P, T1, T2",
     ),
-    (
+    ClaimSpec(
         "degrades",
         "All problem spaces lose performance from in-distribution to the farthest OOD bin (Main Results)",
         _degrades,
         "any space",
     ),
-    (
+    ClaimSpec(
         "t1-vs-p",
         "T1 is able to aid OOD generalisation in certain cases: at least as good as P out of distribution "
         "(Main Results)",
         _at_least("T1", "P"),
         "P and T1",
+        paper_quantifier="some",
+        paper_text="In certain cases T1 is able to aid OOD generalisation: at least as good as P out of "
+        "distribution in some experiment (Main Results)",
     ),
-    (
+    ClaimSpec(
         "t2-vs-t1",
         "T2 performs at least as well as T1 out of distribution, on every task (Main Results)",
         _at_least("T2", "T1"),
         "T1 and T2",
     ),
-    (
+    ClaimSpec(
         "t2-vs-p",
         "T2 performs at least as well as the baseline P out of distribution, on every task (Main Results)",
         _at_least("T2", "P"),
         "P and T2",
     ),
-    (
+    ClaimSpec(
         "dp-heatmap",
         "With the Diffusion Policy, T2 achieves high reward for most initial states, OOD as well: more OOD "
         "starts solved than in P (Main Results, PushT heat map)",
         _dp_heatmap,
         "the DP in P and T2",
+        paper_tasks=PUSHT_ONLY,
+        paper_text="With the Diffusion Policy on PushT, T2 achieves high reward for most initial states, "
+        "in-distribution as well as OOD: more than half of each solved (Main Results, PushT heat map)",
+        paper_test=_dp_most,
     ),
-    (
+    ClaimSpec(
         "real-t2-best",
         "On the real robot (here aloha-pusht, DP), T2 moves the T farthest towards the goal of the three "
         "spaces (Real-World Evaluation)",
         _real([("T2", "P", "better"), ("T2", "T1", "better")]),
         "the DP on aloha-pusht in P, T1 and T2",
     ),
-    (
+    ClaimSpec(
         "real-t1-below-p",
         "On the real robot (here aloha-pusht, DP), T1 moves the T less far towards the goal than P "
         "(Real-World Evaluation)",
         _real([("T1", "P", "worse")]),
         "the DP on aloha-pusht in P and T1",
     ),
-    (
+    ClaimSpec(
         "small-lam",
         "A too small λ hurts in-distribution performance, for both policy classes (Ablations)",
         _small_lam,
         "T2 at a λ below the paper's (a λ ablation)",
+        paper_tasks=PUSHT_ONLY,
     ),
-    (
+    ClaimSpec(
         "large-lam-t1",
         "As λ grows, T2 loses its effect and matches T1 (Ablations)",
         _large_lam_t1,
         "T1 and T2 at a λ above the main and the paper's (a λ ablation)",
+        paper_tasks=PUSHT_ONLY,
     ),
-    (
+    ClaimSpec(
         "large-lam-ood",
         "For the Diffusion Policy, a large λ lowers OOD performance while the in-distribution performance "
         "stays (Ablations)",
         _large_lam_ood,
         "the DP's T2 at a λ above the paper's (a λ ablation)",
+        paper_tasks=PUSHT_ONLY,
     ),
 )
 
+DP_VS_MLP = ClaimSpec(
+    "dp-vs-mlp",
+    "The Diffusion Policy learns the task better than the MLP, already in distribution (Main Results)",
+    None,
+    "both policy classes on the same task, data and starts",
+    paper_tasks=PUSHT_ONLY,
+    paper_text="On PushT the Diffusion Policy learns the task better than the MLP, already in distribution "
+    "(Main Results, PushT heat map)",
+)
 
-def check_claims(experiments: Sequence[Experiment]) -> list[Claim]:
-    """Every claim of the paper on `experiments`; per-experiment claims use the experiments of the
-    statistics figure (`Experiment.in_figure`), T2 at each one's main λ."""
+
+@dataclass(frozen=True)
+class VerdictSet:
+    """Which runs, which λ and which scopes the claims are checked at.
+
+    Attributes:
+        key: `paper` (the paper's claims at the paper's settings) or `pst` (pst's extension).
+        title: a heading.
+        about: what it tests, in a sentence.
+    """
+
+    key: str
+    title: str
+    about: str
+
+    @property
+    def paper(self) -> bool:
+        return self.key == "paper"
+
+
+PAPER = VerdictSet(
+    "paper",
+    "The paper's claims at the paper's settings",
+    "T2 at each task's paper λ (PushT 150 px, PickPlace 0.1 m, Assembly 0.2 m, aloha-pusht 0.225 m), each "
+    'claim in the paper\'s own scope: existential where the paper says "in certain cases", on PushT alone '
+    'where the paper shows PushT alone (the heat maps, the λ ablation, DP against MLP), "most" as more than '
+    "half of the starts solved; from the runs at the paper's profile where they exist (P, T1 and T2 at the "
+    "paper's λ, 2 seeds each at least), else from the experiment of the statistics figure.",
+)
+PST = VerdictSet(
+    "pst",
+    "pst's extension: the auto λ on every task",
+    "T2 at each experiment's main λ (the one `--lam auto` chose from the demonstrations, else the one nearest "
+    "the paper's), every claim tested on every task and every comparison required to hold; the experiments of "
+    "the statistics figure.",
+)
+VERDICT_SETS = (PAPER, PST)
+
+
+def _complete_at_paper_lam(exp: Experiment) -> bool:
+    lam = paper_lam(exp)
+    groups = [exp.per_seed("P", None, "id"), exp.per_seed("T1", None, "id"), exp.per_seed("T2", lam, "id")]
+    return lam is not None and all(g is not None and g.size >= 2 for g in groups)
+
+
+def set_experiments(experiments: Sequence[Experiment], at: VerdictSet) -> list[Experiment]:
+    """The experiments `at` checks, one per policy class and data (state runs): the statistics
+    figure's (`Experiment.in_figure`); for the paper's settings, one at the paper's profile in its
+    place where that one ran P, T1 and T2 at the paper's λ with two seeds each."""
     shown = [e for e in experiments if e.in_figure]
-    claims = [
-        Claim(key, text, tuple(c for e in shown for c in fn(e)), scope) for key, text, fn, scope in PER_EXPERIMENT
-    ]
-    dp = Claim(
-        "dp-vs-mlp",
-        "The Diffusion Policy learns the task better than the MLP, already in distribution (Main Results)",
-        tuple(_dp_better(experiments)),
-        "both policy classes on the same task, data and starts",
-    )
-    return [*claims[:5], dp, *claims[5:]]
+    if not at.paper:
+        return shown
+    paper_runs = {
+        (e.policy, e.data_key): e
+        for e in experiments
+        if e.profile == "paper" and e.observation == "state" and _complete_at_paper_lam(e)
+    }
+    return [paper_runs.get((e.policy, e.data_key), e) for e in shown]
+
+
+def check_claims(experiments: Sequence[Experiment], at: VerdictSet = PST) -> list[Claim]:
+    """Every claim of the paper on `experiments` in the verdict set `at` (`set_experiments`; T2 at
+    the paper's λ or each experiment's main λ; the paper's scopes or every task), each comparison
+    also Holm-adjusted over the set (`holm`)."""
+    chosen = set_experiments(experiments, at)
+    lam_of: Lam = paper_lam if at.paper else _main_lam
+
+    def scoped(spec: ClaimSpec) -> list[Experiment]:
+        tasks = spec.paper_tasks if at.paper else None
+        return [e for e in chosen if tasks is None or e.env in tasks]
+
+    def claim(spec: ClaimSpec, comparisons: list[Comparison]) -> Claim:
+        text = spec.paper_text if at.paper and spec.paper_text else spec.text
+        quantifier = spec.paper_quantifier if at.paper else "every"
+        return Claim(spec.key, text, tuple(comparisons), spec.scope, quantifier)
+
+    def comparisons(spec: ClaimSpec) -> list[Comparison]:
+        test = spec.paper_test if at.paper and spec.paper_test else spec.test
+        assert test is not None
+        return [c for e in scoped(spec) for c in test(e, lam_of(e))]
+
+    claims = [claim(spec, comparisons(spec)) for spec in CLAIMS]
+    dp = claim(DP_VS_MLP, _dp_better(scoped(DP_VS_MLP), lam_of))
+    claims = [*claims[:5], dp, *claims[5:]]
+    adjusted = iter(holm([c for claim_ in claims for c in claim_.comparisons]))
+    return [dataclasses.replace(c, comparisons=tuple(next(adjusted) for _ in c.comparisons)) for c in claims]

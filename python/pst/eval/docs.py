@@ -13,10 +13,13 @@ named (paths relative to the repository root):
 
 - `summary PATH...`: the summary table of the one experiment the paths hold;
 - `real-world PATH...`: the paper's real-world metrics of that experiment;
-- `claims PATH...`: the claims' verdicts over every experiment (`pst report`'s first table);
-- `comparisons PATH... keys=K1,K2`: those claims' comparisons, with their intervals;
-- `halved PATH...`: the verdicts that change when every δ is halved;
-- `rule`: the verdict rule (`pst.eval.claims.REGIONS`).
+- `claims PATH... at=SET`: the claims' verdicts over every experiment in the verdict set SET
+  (`paper`: the paper's claims at the paper's settings; `pst`, the default: pst's extension;
+  `pst report`'s first table of each set);
+- `comparisons PATH... keys=K1,K2 at=SET`: those claims' comparisons, with their intervals;
+- `halved PATH... at=SET`: the verdicts that change when every δ is halved;
+- `differences PATH...`: the claims whose verdict differs between the two sets;
+- `rule`: the verdict rule (`pst.eval.verdicts.REGIONS`).
 """
 
 from __future__ import annotations
@@ -25,10 +28,17 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
-from pst.eval.claims import check_claims, rule_text
+from pst.eval.claims import VERDICT_SETS, Claim, check_claims
 from pst.eval.experiments import Experiment, load_experiments
 from pst.eval.records import summary
-from pst.eval.report import claims_markdown, real_world_markdown, summary_markdown
+from pst.eval.report import (
+    check_every_set,
+    claims_markdown,
+    real_world_markdown,
+    set_differences,
+    summary_markdown,
+)
+from pst.eval.verdicts import rule_text
 
 BLOCK = re.compile(r"(<!-- pst-docs: (?P<spec>[^\n]*?) -->\n)(?P<body>.*?)(<!-- /pst-docs -->)", re.S)
 
@@ -55,24 +65,49 @@ class Sources:
         return found[0]
 
 
+def _options(args: list[str]) -> tuple[list[str], dict[str, str]]:
+    """A block's paths and its `name=value` options."""
+    options = dict(a.split("=", 1) for a in args if "=" in a)
+    return [a for a in args if "=" not in a], options
+
+
+def _claims_of(sources: Sources, args: list[str]) -> tuple[list[Claim], dict[str, str]]:
+    """The claims of the paths of `args` in the verdict set its `at=` names (default `pst`)."""
+    paths, options = _options(args)
+    sets = {s.key: s for s in VERDICT_SETS}
+    at = options.get("at", "pst")
+    if at not in sets:
+        raise ValueError(f"pst-docs: at={at}: expected one of {', '.join(sets)}")
+    return check_claims(sources.experiments(paths), sets[at]), options
+
+
 def _comparisons(sources: Sources, args: list[str]) -> str:
-    keys = next((a.removeprefix("keys=").split(",") for a in args if a.startswith("keys=")), None)
-    paths = [a for a in args if not a.startswith("keys=")]
-    claims = [c for c in check_claims(sources.experiments(paths)) if keys is None or c.key in keys]
-    if keys is not None and {c.key for c in claims} != set(keys):
-        raise ValueError(f"pst-docs: keys {keys}: no such claim among {[c.key for c in check_claims([])]}")
-    text = claims_markdown(claims)
+    claims, options = _claims_of(sources, args)
+    keys = options["keys"].split(",") if "keys" in options else None
+    chosen = [c for c in claims if keys is None or c.key in keys]
+    if keys is not None and {c.key for c in chosen} != set(keys):
+        raise ValueError(f"pst-docs: keys {keys}: no such claim among {[c.key for c in claims]}")
+    text = claims_markdown(chosen)
     return text[text.index("| claim | where") : text.index("\n\nAt half")]
 
 
 def _claims(sources: Sources, args: list[str]) -> str:
-    text = claims_markdown(check_claims(sources.experiments(args)))
+    text = claims_markdown(_claims_of(sources, args)[0])
     return text[: text.index("\n\n")]
 
 
 def _halved(sources: Sources, args: list[str]) -> str:
-    text = claims_markdown(check_claims(sources.experiments(args)))
+    text = claims_markdown(_claims_of(sources, args)[0])
     return text[text.index("At half") :]
+
+
+def _differences(sources: Sources, args: list[str]) -> str:
+    paths, _ = _options(args)
+    by_set = check_every_set(sources.experiments(paths))
+    texts = {s.key: {c.key: c.text for c in by_set[s.key]} for s in VERDICT_SETS}
+    lines = ["| claim | the paper's settings | pst's extension |", "|---|---|---|"]
+    lines += [f"| {texts['paper'][key]} | {paper} | {pst} |" for key, paper, pst in set_differences(by_set)]
+    return "\n".join(lines)
 
 
 KINDS: dict[str, Callable[[Sources, list[str]], str]] = {
@@ -81,6 +116,7 @@ KINDS: dict[str, Callable[[Sources, list[str]], str]] = {
     "claims": _claims,
     "comparisons": _comparisons,
     "halved": _halved,
+    "differences": _differences,
     "rule": lambda s, a: rule_text(),
 }
 
