@@ -69,3 +69,16 @@ def test_the_committed_report_is_what_pst_report_gives(monkeypatch):
     text = render_experiments(experiments, names, claims)
     assert text == (report / "report.md").read_text(), "docs/report/report.md is stale: run `make docs`"
     assert json.loads(json.dumps(claims_json(claims))) == json.loads((report / "claims.json").read_text())
+
+
+def test_the_verdict_set_of_a_block_is_named_and_checked(sources):
+    paper = update_text("<!-- pst-docs: claims docs/runs at=paper -->\n<!-- /pst-docs -->\n", sources)
+    pst = update_text("<!-- pst-docs: claims docs/runs -->\n<!-- /pst-docs -->\n", sources)
+    # The paper's set tests "in certain cases" existentially; pst's extension on every task.
+    assert "in some experiment" in paper and "in some experiment" not in pst
+    with pytest.raises(ValueError, match="at=papers: expected one of paper, pst"):
+        update_text("<!-- pst-docs: claims docs/runs at=papers -->\n<!-- /pst-docs -->\n", sources)
+    differences = update_text("<!-- pst-docs: differences docs/runs -->\n<!-- /pst-docs -->\n", sources)
+    assert "| claim | the paper's settings | pst's extension |" in differences
+    holm = update_text("<!-- pst-docs: holm docs/runs at=paper -->\n<!-- /pst-docs -->\n", sources)
+    assert "Holm-adjusted over the" in holm

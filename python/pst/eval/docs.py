@@ -18,6 +18,7 @@ named (paths relative to the repository root):
   `pst report`'s first table of each set);
 - `comparisons PATH... keys=K1,K2 at=SET`: those claims' comparisons, with their intervals;
 - `halved PATH... at=SET`: the verdicts that change when every δ is halved;
+- `holm PATH... at=SET`: the claims whose verdict changes under Holm's adjustment;
 - `differences PATH...`: the claims whose verdict differs between the two sets;
 - `rule`: the verdict rule (`pst.eval.verdicts.REGIONS`).
 """
@@ -34,6 +35,8 @@ from pst.eval.records import summary
 from pst.eval.report import (
     check_every_set,
     claims_markdown,
+    halved_markdown,
+    holm_markdown,
     real_world_markdown,
     set_differences,
     summary_markdown,
@@ -97,8 +100,11 @@ def _claims(sources: Sources, args: list[str]) -> str:
 
 
 def _halved(sources: Sources, args: list[str]) -> str:
-    text = claims_markdown(_claims_of(sources, args)[0])
-    return text[text.index("At half") :]
+    return halved_markdown(_claims_of(sources, args)[0])
+
+
+def _holm(sources: Sources, args: list[str]) -> str:
+    return holm_markdown(_claims_of(sources, args)[0])
 
 
 def _differences(sources: Sources, args: list[str]) -> str:
@@ -116,6 +122,7 @@ KINDS: dict[str, Callable[[Sources, list[str]], str]] = {
     "claims": _claims,
     "comparisons": _comparisons,
     "halved": _halved,
+    "holm": _holm,
     "differences": _differences,
     "rule": lambda s, a: rule_text(),
 }

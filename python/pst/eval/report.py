@@ -267,12 +267,28 @@ def claims_markdown(claims: Sequence[Claim]) -> str:
                 f"| {c.key} | {x.where} | {x.what} ({x.kind}) | {_group(x.a)} | {b} | {ci} | "
                 f"{_num(x.margin)} | {x.strict} | {verdict} | {x.holm or '–'} | {_seeds_to_decide(x)} |"
             )
+    return "\n".join([*lines, "", halved_markdown(claims), "", holm_markdown(claims)])
+
+
+def halved_markdown(claims: Sequence[Claim]) -> str:
+    """The comparisons whose verdict changes when every δ is halved."""
     changed = margin_changes(claims)
     total = sum(x.margin is not None and x.lo is not None for c in claims for x in c.comparisons)
-    lines += ["", f"At half of every δ (5% of what each task calls success instead of 10%), {len(changed)} of "
-              f"{total} verdicts change" + (":" if changed else ".")]  # fmt: skip
+    lines = [f"At half of every δ (5% of what each task calls success instead of 10%), {len(changed)} of "
+             f"{total} verdicts change" + (":" if changed else ".")]  # fmt: skip
     lines += [f"- {key}, {x.where}, {x.what}: {x.verdict} at δ, {there} at δ/2" for key, x, there in changed]
     return "\n".join(lines)
+
+
+def holm_markdown(claims: Sequence[Claim]) -> str:
+    """The claims whose verdict at δ changes under Holm's adjustment, with the family's size."""
+    family = sum(x.lo is not None and x.margin is not None for c in claims for x in c.comparisons)
+    changed = [c for c in claims if c.holm != c.verdict]
+    text = (
+        f"Holm-adjusted over the {family} comparisons with an interval and a δ, {len(changed)} of {len(claims)} "
+        "claims change their verdict at δ" + (":" if changed else ".")
+    )
+    return "\n".join([text, *(f"- {c.key}: {c.verdict} → {c.holm}" for c in changed)])
 
 
 def claims_json(claims_by_set: Mapping[str, Sequence[Claim]]) -> dict[str, Any]:
