@@ -414,3 +414,26 @@ def test_seeds_to_decide_is_where_the_interval_first_decides():
     assert compare("x", "y", "better", B + 50.0, B, margin=1.0).seeds_to_decide() == 3  # decided already
     # A difference on the boundary never decides.
     assert compare("x", "y", "better", B + 1.0, B, margin=1.0).seeds_to_decide() is None
+
+
+def test_each_claim_is_also_checked_on_a_second_draw_of_starts():
+    from pst.eval.claims import PAPER
+
+    def draw(eval_seed: int, t2_ood: float) -> list:
+        out = []
+        for space, lam, ood in (("T1", None, -60.0), ("T2", 15.0, t2_ood)):
+            payload = _results("mlp", space, lam, _seeds([-10, -12, -11], [ood, ood - 1, ood - 2]))
+            payload["config"]["eval_seed"] = eval_seed
+            for r in payload["episodes"]:
+                r["init"] = [r["init"][0] + eval_seed, 0.0, 0.0]  # other starts
+            out.append((f"{space}-{eval_seed}", payload))
+        return out
+
+    tasks = {"toy-reach": ReachTask()}
+    # T2 20 above T1 OOD on the first draw, 30 below on the second.
+    both = group_experiments(draw(1000, -40.0) + draw(3000, -90.0), tasks)
+    claim = {c.key: c for c in check_claims(both, PAPER)}["t2-vs-t1"]
+    assert (claim.verdict, claim.second_draw) == ("holds", "does not hold")
+    assert [c.where for c in claim.comparisons] == ["toy-reach · MLP"]  # the first draw's, not both
+    one = group_experiments(draw(1000, -40.0), tasks)
+    assert {c.key: c for c in check_claims(one, PAPER)}["t2-vs-t1"].second_draw == "not measured"

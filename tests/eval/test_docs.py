@@ -49,8 +49,9 @@ def test_the_committed_report_is_what_pst_report_gives(monkeypatch):
     # its text and claims.json are regenerated here (the figures are not drawn, only named).
     import json
 
+    from pst.eval.claims_tables import check_every_set, claims_json
     from pst.eval.experiments import load_experiments
-    from pst.eval.report import check_every_set, claims_json, render_experiments
+    from pst.eval.report import render_experiments
 
     monkeypatch.chdir(ROOT)
     report = ROOT / "docs" / "report"

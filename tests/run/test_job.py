@@ -485,3 +485,34 @@ def test_the_screen_summary_shows_rewards_in_metres_to_three_significant_digits(
     results = {"config": {"policy": "diffusion", "env": "aloha-pusht"}, "summary": rows}
     screen = summary_screen(results, "run")
     assert "-0.031 ± 0.003" in screen and "-0.140 ± 0.006" in screen
+
+
+def test_rescore_scores_the_same_trainings_on_another_draw_of_starts(tmp_path, monkeypatch):
+    from pst.eval.experiments import group_experiments, second_draw
+    from pst.run import rescore as rescore_module
+    from pst.run.rescore import rescore
+
+    quiet = {"log": lambda *_: None}
+    first = run(tiny_config(tmp_path), tmp_path / "run", task=ReachTask(), progress=False, report=False, **quiet)
+    again = rescore(tmp_path / "run", 3000, tmp_path / "again", device="cpu", task=ReachTask(), **quiet)
+    stored = json.loads(json.dumps(first["config"]))
+    assert again["config"] == {**stored, "eval_seed": 3000} and again["rescored_from"] == str(tmp_path / "run")
+    runs = lambda r: sorted({(e["space"], e["lam"], e["seed"]) for e in r["episodes"]})  # noqa: E731
+    assert runs(again) == runs(first) and len(again["episodes"]) == len(first["episodes"])
+    starts = lambda r: {tuple(e["init"]) for e in r["episodes"]}  # noqa: E731
+    assert not starts(again) & starts(first)  # another draw: no start in common
+    # Each training is the run's own: its versions are the training's, not re-made.
+    assert set(again["trained_with"]) == {"P-seed0", "P-seed1", "T2-seed0", "T2-seed1"}
+    # Resumable: a second call scores nothing again.
+    monkeypatch.setattr(rescore_module, "evaluate_checkpoint", lambda *a, **k: pytest.fail("scored twice"))
+    resumed = rescore(tmp_path / "run", 3000, tmp_path / "again", device="cpu", task=ReachTask(), **quiet)
+    assert resumed["episodes"] == again["episodes"]
+    # The report sees one experiment on the default starts and its second draw.
+    experiments = group_experiments([("a", first), ("b", again)], {"toy-reach": ReachTask()})
+    shown, other = sorted(experiments, key=lambda e: e.eval_seed)
+    assert (shown.in_figure, other.in_figure) == (True, False)
+    assert second_draw(shown, experiments) is other
+    # Refused: the run's own starts, the validation starts, the run itself as the output.
+    for seed, out, match in [(1000, "x", "the seed"), (2000, "x", "VALIDATION_SEED"), (3000, "run", "the run itself")]:
+        with pytest.raises(ValueError, match=match):
+            rescore(tmp_path / "run", seed, tmp_path / out, device="cpu", task=ReachTask(), **quiet)

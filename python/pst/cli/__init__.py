@@ -1,5 +1,5 @@
 """The `pst` command: `pst collect`, `pst teleop`, `pst info`, `pst lambda`, `pst coverage`,
-`pst import`, `pst export`, `pst serve`, `pst sweep`, `pst report` (also `python -m pst`).
+`pst import`, `pst export`, `pst serve`, `pst sweep`, `pst report`, `pst rescore` (also `python -m pst`).
 
 One module per group of commands (`data`, `teleop`, `analysis`, `interop`, `serve`, `sweep`); each subcommand is one
 `add_<name>(subparsers)` function that declares its options and sets `run` to the function that
@@ -20,7 +20,7 @@ from pst.cli.data import add_collect, add_info
 from pst.cli.errors import DEBUG_ENV, debug_requested, report_errors
 from pst.cli.interop import add_export_command, add_import_command
 from pst.cli.serve import add_serve
-from pst.cli.sweep import add_report, add_sweep
+from pst.cli.sweep import add_report, add_rescore, add_sweep
 from pst.cli.teleop import add_teleop
 
 SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
@@ -34,6 +34,7 @@ SUBCOMMANDS: tuple[Callable[[argparse._SubParsersAction], None], ...] = (
     add_export_command,
     add_sweep,
     add_report,
+    add_rescore,
 )
 
 

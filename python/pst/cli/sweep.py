@@ -1,5 +1,5 @@
-"""`pst sweep` and `pst report`: a grid of runs from flags or a spec file, and the report of any
-set of runs."""
+"""`pst sweep`, `pst report` and `pst rescore`: a grid of runs from flags or a spec file, the report of any
+set of runs, and finished runs scored again on a second draw of evaluation starts."""
 
 from __future__ import annotations
 
@@ -213,4 +213,39 @@ def _run_report(args: argparse.Namespace) -> int:
     writable(out / "report.md")
     written = report_runs(args.runs, out)
     print(f"wrote {written['report']}, {written['claims'].name} and the figures in {out}")
+    return 0
+
+
+def add_rescore(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "rescore",
+        help="score finished runs again on a second draw of evaluation starts (no training)",
+        description="Roll out every trained policy of each run again on evaluation starts drawn with another "
+        "seed (the same samplers and sizes), without training, into OUT/<run name>: a second draw of starts, "
+        "which `pst report` groups as another experiment and the paper's claims give each verdict on. A run "
+        "directory of train.py, or a sweep directory (each of its finished runs). Resumable: policies already "
+        "scored in OUT are kept.",
+    )
+    p.add_argument("runs", nargs="+", type=Path, help="finished run directories or sweep directories")
+    p.add_argument("--eval-seed", type=int, required=True, help="seed of the new draw of evaluation starts")
+    p.add_argument("--out", type=Path, required=True, help="directory of the rescored runs (one per run)")
+    p.add_argument("--device", choices=DEVICES, default="auto", help="device of the rollouts (default: auto)")
+    p.set_defaults(run=_run_rescore)
+
+
+def _run_rescore(args: argparse.Namespace) -> int:
+    import shlex
+    import sys
+
+    from pst.run.rescore import rescore, run_directories
+
+    if args.eval_seed == EVAL_SEED:
+        raise UsageError(f"--eval-seed: {EVAL_SEED} is the default evaluation seed; the second draw needs another")
+    runs = run_directories(args.runs)
+    command = shlex.join(["pst", *sys.argv[1:]])
+    for run_dir in runs:
+        writable(args.out / run_dir.name / "results.json")
+        results = rescore(run_dir, args.eval_seed, args.out / run_dir.name, device=args.device, command=command)
+        print(f"{run_dir.name}: {len(results['episodes'])} episodes on seed {args.eval_seed}")
+    print(f"rescored {len(runs)} run(s) into {args.out}")
     return 0

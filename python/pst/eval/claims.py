@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pst.eval.experiments import Experiment
+from pst.eval.experiments import Experiment, second_draw
 from pst.eval.records import REAL_WORLD_TASK
 from pst.eval.verdicts import Comparison, Kind, Quantifier, Verdict, aggregate, compare, holm
 
@@ -35,6 +35,8 @@ class Claim:
         comparisons: every comparison made; none where nothing could be measured.
         scope: what the comparisons need, said when there are none.
         quantifier: `every` comparison must hold, or `some` (an existential claim).
+        second_draw: the claim's verdict at δ on a second draw of evaluation starts of the same
+            trainings (`pst rescore`): the experiments' `second_draw`s, where they ran.
     """
 
     key: str
@@ -42,6 +44,7 @@ class Claim:
     comparisons: tuple[Comparison, ...]
     scope: str
     quantifier: Quantifier = "every"
+    second_draw: Verdict = "not measured"
 
     @property
     def verdict(self) -> Verdict:
@@ -417,7 +420,7 @@ PAPER = VerdictSet(
 PST = VerdictSet(
     "pst",
     "pst's extension: the auto λ on every task",
-    "T2 at each experiment's main λ (the one `--lam auto` chose from the demonstrations, else the one nearest "
+    "T2 at each experiment's main λ (the one chosen from the demonstrations, `pst lambda`, else the one nearest "
     "the paper's), every claim tested on every task and every comparison required to hold; the experiments of "
     "the statistics figure.",
 )
@@ -448,8 +451,17 @@ def set_experiments(experiments: Sequence[Experiment], at: VerdictSet) -> list[E
 def check_claims(experiments: Sequence[Experiment], at: VerdictSet = PST) -> list[Claim]:
     """Every claim of the paper on `experiments` in the verdict set `at` (`set_experiments`; T2 at
     the paper's λ or each experiment's main λ; the paper's scopes or every task), each comparison
-    also Holm-adjusted over the set (`holm`)."""
+    also Holm-adjusted over the set (`holm`), each claim also on a second draw of evaluation
+    starts where the set's experiments have one (`Claim.second_draw`)."""
     chosen = set_experiments(experiments, at)
+    claims = _claims_on(chosen, at)
+    twins = [t for t in (second_draw(e, list(experiments)) for e in chosen) if t is not None]
+    again = {c.key: c.verdict for c in _claims_on(twins, at)} if twins else {}
+    return [dataclasses.replace(c, second_draw=again.get(c.key, "not measured")) for c in claims]
+
+
+def _claims_on(chosen: Sequence[Experiment], at: VerdictSet) -> list[Claim]:
+    """The claims in `at` on the experiments `chosen` for it, Holm-adjusted over them."""
     lam_of: Lam = paper_lam if at.paper else _main_lam
 
     def scoped(spec: ClaimSpec) -> list[Experiment]:

@@ -30,17 +30,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from pst.eval.claims import VERDICT_SETS, Claim, check_claims
+from pst.eval.claims_tables import check_every_set, claims_markdown, halved_markdown, holm_markdown, set_differences
 from pst.eval.experiments import Experiment, load_experiments
 from pst.eval.records import summary
-from pst.eval.report import (
-    check_every_set,
-    claims_markdown,
-    halved_markdown,
-    holm_markdown,
-    real_world_markdown,
-    set_differences,
-    summary_markdown,
-)
+from pst.eval.report import real_world_markdown, summary_markdown
 from pst.eval.verdicts import rule_text
 
 BLOCK = re.compile(r"(<!-- pst-docs: (?P<spec>[^\n]*?) -->\n)(?P<body>.*?)(<!-- /pst-docs -->)", re.S)

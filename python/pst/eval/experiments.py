@@ -68,6 +68,17 @@ class Experiment:
         return (self.env, self.demos, self.demo_seed, self.eval_seed, self.n_id, self.n_ood)
 
     @property
+    def draw_key(self) -> tuple:
+        """`data_key` without the evaluation seed: what two draws of starts of one task share."""
+        return (self.env, self.demos, self.demo_seed, self.n_id, self.n_ood)
+
+    @property
+    def recipe_key(self) -> tuple:
+        """What another draw of starts of this experiment shares with it: task, data, recipe and
+        observation (`second_draw`)."""
+        return (self.policy, self.profile, self.epochs, self.n_ood_bins, self.observation, self.draw_key)
+
+    @property
     def data_label(self) -> str:
         """`rust-pusht`, with the demonstration and evaluation seeds where not the defaults."""
         extra = [f"demo seed {self.demo_seed}"] * (self.demo_seed != 0)
@@ -295,14 +306,28 @@ def _order(e: Experiment) -> tuple:
 
 
 def _choose_shown(experiments: list[Experiment]) -> list[Experiment]:
-    """One experiment per policy and data in the statistics figure and the claims: the one with
-    the most runs, then the most epochs; the others are reported on their own."""
+    """One experiment per policy and data in the statistics figure and the claims: the one on the
+    default evaluation starts (`EVAL_SEED`; another draw of starts is a second draw of the same
+    experiment, `second_draw`), then with the most runs, then the most epochs; the others are
+    reported on their own."""
     best: dict[tuple, Experiment] = {}
+
+    def rank(e: Experiment) -> tuple:
+        return (e.eval_seed == EVAL_SEED, e.n_runs, e.epochs)
+
     for e in experiments:
         if e.observation != "state":
             continue  # the paper's grid is of state runs; point clouds are reported on their own
-        key = (e.policy, e.data_key)
-        if key not in best or (e.n_runs, e.epochs) > (best[key].n_runs, best[key].epochs):
+        key = (e.policy, e.draw_key)
+        if key not in best or rank(e) > rank(best[key]):
             best[key] = e
     chosen = {id(e) for e in best.values()}
     return [dataclasses.replace(e, in_figure=id(e) in chosen) for e in experiments]
+
+
+def second_draw(e: Experiment, experiments: list[Experiment]) -> Experiment | None:
+    """The experiment of `experiments` that is `e` scored on another draw of evaluation starts
+    (`pst rescore`, or a sweep's `--eval-seed`): the same recipe on other starts, with the most
+    runs; None where there is none."""
+    others = [x for x in experiments if x.recipe_key == e.recipe_key and x.eval_seed != e.eval_seed]
+    return max(others, key=lambda x: (x.n_runs, -x.eval_seed)) if others else None
