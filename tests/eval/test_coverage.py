@@ -178,11 +178,17 @@ def test_pst_coverage_json_and_figure(pusht_data, tmp_path, capsys):
     assert all(0 <= v <= 1 for v in payload["uncovered"].values())
     assert payload["n_id"] == 4 and payload["n_ood"] == 8 and payload["states"] == "expert"
     assert payload["n_states"] > 12  # the expert's states, not only the initial ones
+    # The expert's states have actions: each space's action gap, P's the largest (it predicts
+    # OOD actions from far, unrelated demonstrations).
+    gaps = payload["action_gap"]
+    assert list(gaps) == labels and all(v > 0 for v in gaps.values()) and max(gaps, key=gaps.get) == "P"
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["coverage", str(data), "--eval-sets", str(sets), "--spaces", "P,T1"]) == 0
+    assert "action gap ID / OOD" in capsys.readouterr().out
 
     assert main(["coverage", str(data), "--eval-sets", str(sets), "--spaces", "T1", "--states", "initial"]) == 0
     out = capsys.readouterr().out
-    assert "4 ID + 8 OOD starts" in out and "12 initial states" in out
+    assert "4 ID + 8 OOD starts" in out and "12 initial states" in out and "action gap" not in out
     assert out.splitlines()[2].split()[0] == "T1"
 
     # Without --lam, T2 is at the auto λ, as in train.py's default profile.
@@ -229,3 +235,44 @@ def test_pst_coverage_refuses_a_dataset_of_an_unknown_task(tmp_path, capsys):
     )
     assert main(["coverage", str(path)]) == 2
     assert "not of a task pst knows" in capsys.readouterr().err
+
+
+def reaching_episodes() -> list[Episode]:
+    """`grid_episodes` whose demonstrator commands the block's position: the action is the state."""
+    return [
+        Episode(e.obs, np.stack([e.obs.entities[:, 0, 0], np.zeros(len(e))], axis=1), e.rewards, e.init, True)
+        for e in grid_episodes()
+    ]
+
+
+def test_the_action_gap_is_zero_on_the_demonstrations_and_grows_with_what_a_space_loses():
+    from pst.eval.coverage import action_gap
+
+    eps = reaching_episodes()
+    spread = np.concatenate([e.actions for e in eps]).std(axis=0)[0]
+    # The demonstrations themselves, each step its own nearest neighbour: no gap in P or T1.
+    for kind in ("P", "T1"):
+        np.testing.assert_allclose(action_gap(eps, space(kind), eps, k=1), 0.0, atol=1e-12)
+    # T2 at λ = 10 H merges every state beyond 10 H: their predicted action is some merged
+    # step's, not their own, so the episodes holding them have a gap.
+    assert (action_gap(eps, space("T2", 10 * H), eps, k=1) > 0.1).all()
+    # Beyond the grid (an expert at 2 L) the nearest demonstrated step is the grid's end: the
+    # predicted command falls L short, in units of the demonstrated actions' spread.
+    far = [Episode(line_obs(np.array([2 * L])), np.array([[2 * L, 0.0]]), np.zeros(1), np.zeros(3), True)]
+    assert action_gap(eps, space("T1"), far, k=1)[0] == pytest.approx(L / spread)
+    # Averaging neighbours: at k = 3 an inner step's prediction is its own action (its
+    # neighbours at ±H average to it).
+    inner = [Episode(line_obs(np.array([40.0])), np.array([[40.0, 0.0]]), np.zeros(1), np.zeros(3), True)]
+    assert action_gap(eps, space("T1"), inner, k=3)[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_the_action_gap_refuses_what_it_cannot_measure():
+    from pst.eval.coverage import action_gap
+
+    eps = reaching_episodes()
+    with pytest.raises(ValueError, match="history = chunk = 1, got 2"):
+        action_gap(eps, ProblemSpace("T1", 2, "translation", "absolute", ("block",), ("goal",), history=2), eps)
+    with pytest.raises(ValueError, match="expert: no expert episodes"):
+        action_gap(eps, space("T1"), [])
+    with pytest.raises(ValueError, match="k: expected at least 1"):
+        action_gap(eps, space("T1"), eps, k=0)

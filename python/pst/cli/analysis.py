@@ -12,7 +12,7 @@ import numpy as np
 from pst.cli.args import lam_values, quantile, seed_value, space_names, writable
 from pst.cli.data import read_dataset_arg, task_lam
 from pst.cli.errors import UsageError
-from pst.eval.sets import EVAL_SEED
+from pst.eval.sets import EVAL_SEED, VALIDATION_SEED
 from pst.run.config import SPACES, resolve_auto, variants
 from pst.tasks import TASK_NAMES
 from pst.transforms.locality import AUTO_LAM
@@ -185,8 +185,9 @@ def add_coverage(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--eval-seed",
         type=seed_value,
-        default=EVAL_SEED,
-        help="seed of the sampled evaluation starts (default: %(default)s)",
+        default=VALIDATION_SEED,
+        help="seed of the sampled starts (default: %(default)s, the validation starts: a space chosen from this "
+        f"measure is not chosen on the evaluation starts, {EVAL_SEED}, whose numbers are published)",
     )
     p.add_argument("--bins", type=int, default=5, help="equal-width OOD bins, as in binned.png (default: %(default)s)")
     p.add_argument(
@@ -264,17 +265,28 @@ def _run_coverage(args: argparse.Namespace) -> int:
     centres = result["bins"]["centres"][1:]
     width = max(len(c.label) for c in report.spaces) + 2
     bin_names = ", ".join(f"{c:.2f}" for c in centres)
-    print(f"  {'space':<{width}}{'radius':>7}  {'ID':>6}  {'OOD':>6}   OOD bins at {bin_names}   inconsistency")
+    gaps = report.states == "expert"
+    print(
+        f"  {'space':<{width}}{'radius':>7}  {'ID':>6}  {'OOD':>6}   OOD bins at {bin_names}   inconsistency"
+        + ("   action gap ID / OOD" if gaps else "")
+    )
     for c in report.spaces:
         shares = result["bins"]["uncovered"][c.label][1:]
         bins = "  ".join(f"{100 * v:>4.0f}%" if v is not None else "    -" for v in shares)
+        gap = f"   {report.gap(c, 'id'):.3f} / {report.gap(c, 'ood'):.3f}" if gaps else ""
         print(
             f"  {c.label:<{width}}{c.radius:>7.3f}  {100 * report.share(c, 'id'):>5.1f}%  "
-            f"{100 * report.share(c, 'ood'):>5.1f}%   {bins}   {c.inconsistency:.3f}"
+            f"{100 * report.share(c, 'ood'):>5.1f}%   {bins}   {c.inconsistency:.3f}{gap}"
         )
     print(
         "  (uncovered: share of a start's states farther from every demonstrated state than the space's radius, "
-        "mean over the starts)"
+        "mean over the starts"
+        + (
+            "; action gap: the nearest demonstrations' action against the expert's along its episode, in the "
+            "demonstrated actions' std, mean over the starts: pst.eval.coverage.action_gap)"
+            if gaps
+            else ")"
+        )
     )
     if args.plot is not None:
         print(f"wrote {args.plot}")

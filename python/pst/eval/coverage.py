@@ -29,6 +29,14 @@ mean distance between the standardised action targets of each demonstrated step 
 its `NEIGHBOURS` nearest steps in other folds, divided by the mean distance between the action
 targets of random pairs of steps. 0: near states demand the same action (the demonstrator is
 recoverable in this space); 1: neighbours are no more alike in their actions than random steps.
+
+`action_gap` asks both halves at once, of the states that matter: along the task's scripted
+expert from each evaluation start, the action a nearest-demonstration predictor would take in
+the space (the mean action target of the `GAP_NEIGHBOURS` demonstrated steps nearest in the
+space's standardised input, brought back to the world frame by the space's inverse) against the
+expert's own action, each world action dimension in units of the demonstrated actions' spread.
+A space that leaves OOD states uncovered predicts from far, unrelated steps; one that merges
+states whose demonstrated actions differ predicts their average: both show as a gap.
 """
 
 from __future__ import annotations
@@ -65,6 +73,8 @@ NEIGHBOURS = 8
 """Nearest held-out neighbours whose actions `inconsistency` compares."""
 PAIR_SEED = 0
 """Seed of the random pairing that normalises `inconsistency`."""
+GAP_NEIGHBOURS = 8
+"""Demonstrated steps whose action targets `action_gap`'s predictor averages."""
 
 
 @dataclass(frozen=True)
@@ -75,11 +85,14 @@ class EvalStates:
         obs: observations with leading `(M,)`.
         start: `(M,)` index of the start (row of `EvalSets.inits`) of each state.
         kind: `initial` or `expert`.
+        actions: `(M, D_a)` the expert's world-frame action in each state (`expert` states);
+            None for initial states, which have no action (no `action_gap`).
     """
 
     obs: Observation
     start: np.ndarray
     kind: States
+    actions: np.ndarray | None = None
 
 
 def evaluation_states(task: Task, sets: EvalSets, kind: States = "initial", seed: int = 0) -> EvalStates:
@@ -97,7 +110,8 @@ def evaluation_states(task: Task, sets: EvalSets, kind: States = "initial", seed
     if kind == "expert":
         episodes = task.expert_episodes(inits, seed)
         start = np.repeat(np.arange(len(episodes)), [len(e) for e in episodes])
-        return EvalStates(Observation.concatenate([e.obs for e in episodes]), start, kind)
+        obs = Observation.concatenate([e.obs for e in episodes])
+        return EvalStates(obs, start, kind, np.concatenate([e.actions for e in episodes]))
     raise ValueError(f"states: expected one of {', '.join(STATES)}, got {kind!r}")
 
 
@@ -112,6 +126,7 @@ class SpaceCoverage:
         distance: `(M,)` each evaluation state's distance to its nearest demonstrated step.
         per_start: `(n_starts,)` share of each start's states beyond the radius.
         inconsistency: the demonstrations' action inconsistency (module docstring).
+        gap: `(n_starts,)` each start's mean action gap (`action_gap`); None for initial states.
     """
 
     label: str
@@ -121,6 +136,7 @@ class SpaceCoverage:
     distance: np.ndarray
     per_start: np.ndarray
     inconsistency: float
+    gap: np.ndarray | None = None
 
 
 def standardiser(x: np.ndarray):
@@ -139,12 +155,14 @@ def space_coverage(
     n_starts: int,
     label: str,
     actions: np.ndarray,
+    k: int = GAP_NEIGHBOURS,
 ) -> SpaceCoverage:
     """Coverage of `states` by `episodes` in `space` (module docstring); `space` must have
     `history == chunk == 1`. `actions (N, D)` are the demonstrated steps' standardised action
     targets in one representation shared by every space compared (`coverage` uses T1's), so
     that `inconsistency` asks of every space the same question: does its input determine
-    what the demonstrator did?"""
+    what the demonstrator did? Expert states (with their actions) also get their action gap
+    (`action_gap`, `k` neighbours)."""
     from scipy.spatial import cKDTree
 
     from pst.data.windows import make_dataset
@@ -167,11 +185,11 @@ def space_coverage(
     fold = data.episode % FOLDS
     nearest = np.empty(len(x))
     neighbour_gap = np.empty(len(x))
-    k = min(NEIGHBOURS, int(np.bincount(fold, minlength=FOLDS).min()))
+    held_k = min(NEIGHBOURS, int(np.bincount(fold, minlength=FOLDS).min()))
     for f in range(FOLDS):
         mine, rest = np.flatnonzero(fold == f), np.flatnonzero(fold != f)
-        d, idx = cKDTree(x[rest]).query(x[mine], k=k)
-        d, idx = d.reshape(len(mine), k), rest[idx.reshape(len(mine), k)]
+        d, idx = cKDTree(x[rest]).query(x[mine], k=held_k)
+        d, idx = d.reshape(len(mine), held_k), rest[idx.reshape(len(mine), held_k)]
         nearest[mine] = d[:, 0]
         neighbour_gap[mine] = np.linalg.norm(actions[idx] - actions[mine, None, :], axis=-1).mean(axis=1)
     radius = float(np.quantile(nearest, RADIUS_QUANTILE))
@@ -179,12 +197,64 @@ def space_coverage(
     random_gap = float(np.linalg.norm(actions - actions[pairs], axis=-1).mean())
     inconsistency = float(neighbour_gap.mean() / random_gap) if random_gap > 0 else 0.0
 
-    distance, _ = cKDTree(x).query(normalise(np.asarray(space.transform_obs(states.obs[:, None]))), k=1)
+    tree = cKDTree(x)
+    query = normalise(np.asarray(space.transform_obs(states.obs[:, None])))
+    distance, _ = tree.query(query, k=1)
     counts = np.bincount(states.start, minlength=n_starts)
     if len(counts) != n_starts or (counts == 0).any():
         raise ValueError(f"states: expected states of every one of the {n_starts} starts")
     uncovered = np.bincount(states.start, weights=(distance > radius).astype(np.float64), minlength=n_starts)
-    return SpaceCoverage(label, space.kind, space.lam, radius, distance, uncovered / counts, inconsistency)
+    gap = None
+    if states.actions is not None:
+        gaps = _gaps(episodes, space, data, tree, query, states, k)
+        gap = np.bincount(states.start, weights=gaps, minlength=n_starts) / counts
+    return SpaceCoverage(label, space.kind, space.lam, radius, distance, uncovered / counts, inconsistency, gap)
+
+
+def _gaps(
+    episodes: Sequence[Episode], space: ProblemSpace, data, tree, query: np.ndarray, states: EvalStates, k: int
+) -> np.ndarray:
+    """`(M,)` the action gap of each of `states` (`action_gap`), from the demonstrations' windows
+    `data`, their k-d tree `tree` and the states' standardised inputs `query`."""
+    if k < 1:
+        raise ValueError(f"k: expected at least 1 neighbour, got {k}")
+    assert states.actions is not None
+    demonstrated = np.concatenate([e.actions for e in episodes])
+    spread = demonstrated.std(axis=0)
+    spread = np.where(spread < 1e-9, 1.0, spread)
+    _, idx = tree.query(query, k=min(k, len(data.x)))
+    idx = np.asarray(idx).reshape(len(query), -1)
+    predicted = space.inverse_action(states.obs[:, None], data.y[idx].mean(axis=1))[:, 0]
+    return np.linalg.norm((predicted - states.actions) / spread, axis=-1)
+
+
+def action_gap(
+    episodes: Sequence[Episode], space: ProblemSpace, expert: Sequence[Episode], k: int = GAP_NEIGHBOURS
+) -> np.ndarray:
+    """`(n_expert,)` each expert episode's mean action gap in `space` (module docstring): the
+    `k`-nearest-demonstration predictor's world-frame action against the expert's, per action
+    dimension in units of the demonstrated world actions' std, as a Euclidean norm. `space` must
+    have `history == chunk == 1`; `expert` are the task's expert episodes from the measured
+    starts (`Task.expert_episodes`); `pst coverage --states expert` reports it per space."""
+    if not expert:
+        raise ValueError("expert: no expert episodes to measure")
+    states = EvalStates(
+        Observation.concatenate([e.obs for e in expert]),
+        np.repeat(np.arange(len(expert)), [len(e) for e in expert]),
+        "expert",
+        np.concatenate([e.actions for e in expert]),
+    )
+    y = _flat_targets(episodes, space)
+    gap = space_coverage(episodes, space, states, len(expert), space.kind, standardiser(y)(y), k).gap
+    assert gap is not None
+    return gap
+
+
+def _flat_targets(episodes: Sequence[Episode], space: ProblemSpace) -> np.ndarray:
+    from pst.data.windows import make_dataset
+
+    y = make_dataset(episodes, space).y
+    return y.reshape(len(y), -1)
 
 
 def space_label(space: str, lam: float | None, lams: Sequence[float]) -> str:
@@ -215,6 +285,10 @@ class CoverageReport:
         """Mean uncovered share of the starts of `split` (`id` or `ood`)."""
         return float(cov.per_start[self.splits == split].mean())
 
+    def gap(self, cov: SpaceCoverage, split: str) -> float | None:
+        """Mean action gap of the starts of `split`; None for initial states."""
+        return None if cov.gap is None else float(cov.gap[self.splits == split].mean())
+
     def binned(self, cov: SpaceCoverage) -> np.ndarray:
         """`(n_ood_bins + 1,)` mean uncovered share per bin (0: ID; NaN for an empty bin)."""
         n = len(self.edges)
@@ -229,6 +303,8 @@ class CoverageReport:
             "uncovered": {c.label: self.share(c, "ood") for c in self.spaces},
             "uncovered_id": {c.label: self.share(c, "id") for c in self.spaces},
             "inconsistency": {c.label: c.inconsistency for c in self.spaces},
+            "action_gap": {c.label: self.gap(c, "ood") for c in self.spaces},
+            "action_gap_id": {c.label: self.gap(c, "id") for c in self.spaces},
             "radius": {c.label: c.radius for c in self.spaces},
             "lam": {c.label: c.lam for c in self.spaces},
             "bins": {
@@ -246,6 +322,7 @@ class CoverageReport:
                 "folds": FOLDS,
                 "radius_quantile": RADIUS_QUANTILE,
                 "neighbours": NEIGHBOURS,
+                "gap_neighbours": GAP_NEIGHBOURS,
                 "normalisation": "standard",
             },
         }
@@ -260,9 +337,11 @@ def coverage(
     states: States = "initial",
     n_ood_bins: int = 5,
     seed: int = 0,
+    k: int = GAP_NEIGHBOURS,
 ) -> CoverageReport:
     """Coverage of `sets`' starts by `episodes` in each `(space, λ)` of `variants` (λ None
-    outside T2), with `states` of each start (`evaluation_states`)."""
+    outside T2), with `states` of each start (`evaluation_states`); expert states also get each
+    space's action gap (`k` neighbours)."""
     if not variants:
         raise ValueError("spaces: expected at least one problem space")
     if len(episodes) == 0:
@@ -277,7 +356,7 @@ def coverage(
     actions = standardiser(y)(y)
     out = [
         space_coverage(
-            episodes, task.problem_space(space, lam, 1, 1), measured, n, space_label(space, lam, lams), actions
+            episodes, task.problem_space(space, lam, 1, 1), measured, n, space_label(space, lam, lams), actions, k
         )
         for space, lam in variants
     ]
