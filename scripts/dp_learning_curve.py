@@ -6,7 +6,7 @@ and, every `--eval-every` epochs, rolls out the checkpoint's EMA policy on a fix
 validation starts (`--eval-id` ID and `--eval-ood` OOD, from `--starts-seed`, the same for every
 variant; never the evaluation starts, whose numbers are published). One JSON line per evaluation goes to `--log`;
 the variants of a study are separate invocations with their own `--tag`, and
-`--plot` draws every variant of a log into one figure.
+`--plot` draws every variant of the logs into one figure.
 
     python scripts/dp_learning_curve.py --tag L4-D128-b256-sample-lr1e-3 --layers 4 --width 128 \
         --batch 256 --prediction sample --lr 1e-3 --epochs 60 --eval-every 10 --log curve.jsonl
@@ -21,8 +21,6 @@ import json
 import time
 from dataclasses import replace
 from pathlib import Path
-
-import numpy as np
 
 
 def train_and_log(args: argparse.Namespace) -> None:
@@ -137,32 +135,32 @@ def table(logs: list[Path]) -> None:
             )
 
 
-def plot(log: Path, out: Path) -> None:
+def plot(logs: list[Path], out: Path, title: str) -> None:
+    """Every variant (tag) of `logs` against optimiser steps: ID success and ID final reward, and
+    OOD success where the logs have it."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    rows = [json.loads(line) for log in logs for line in log.read_text().splitlines() if line.strip()]
+    with_ood = all("ood_success" in r for r in rows)
+    columns = [("id_success", "ID success"), ("id_final_reward", "ID final reward (px)")]
+    columns += [("ood_success", "OOD success")] * with_ood
+    fig, axes = plt.subplots(1, len(columns), figsize=(5.5 * len(columns), 4))
     for tag in dict.fromkeys(r["tag"] for r in rows):
-        pts = np.array(
-            sorted(
-                (r["steps"], r["id_success"], r.get("id_final_reward", r.get("id_reward")))
-                for r in rows
-                if r["tag"] == tag
-            )
-        )
-        for ax, column in zip(axes, (1, 2)):
-            ax.plot(pts[:, 0], pts[:, column], marker="o", markersize=3, label=tag)
-    axes[0].set_ylabel("ID success (fixed starts)")
-    axes[0].set_ylim(-0.02, 1.02)
-    axes[1].set_ylabel("ID final reward (px)")
-    for ax in axes:
+        mine = sorted((r for r in rows if r["tag"] == tag), key=lambda r: r["steps"])
+        for ax, (key, _) in zip(axes, columns):
+            value = [r.get(key, r.get("id_reward")) for r in mine]
+            ax.plot([r["steps"] for r in mine], value, marker="o", markersize=3, label=tag)
+    for ax, (key, label) in zip(axes, columns):
+        ax.set_ylabel(f"{label} (fixed starts)")
+        if key.endswith("success"):
+            ax.set_ylim(-0.02, 1.02)
         ax.set_xlabel("optimiser steps")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle("Diffusion Policy on PushT, T2: learning curves of the CPU recipe's candidates")
+    fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     print(f"wrote {out}")
@@ -172,7 +170,10 @@ def main() -> None:
     from pst.eval.sets import VALIDATION_SEED, check_not_eval_seed
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--plot", type=Path, help="draw the curves of this log and exit")
+    ap.add_argument("--plot", type=Path, nargs="+", help="draw the curves of these logs and exit")
+    ap.add_argument(
+        "--title", default="Diffusion Policy on PushT: learning curves on validation starts", help="the figure's title"
+    )
     ap.add_argument("--table", type=Path, nargs="+", help="print the evaluations of these logs as a table and exit")
     ap.add_argument("--out", type=Path, default=Path("dp-learning-curve.png"))
     ap.add_argument("--tag")
@@ -218,7 +219,7 @@ def main() -> None:
         table(args.table)
         return
     if args.plot:
-        plot(args.plot, args.out)
+        plot(args.plot, args.out, args.title)
         return
     if not args.tag:
         ap.error("--tag is required when training")
