@@ -173,28 +173,33 @@ class Comparison:
         sb = 0.0 if self.against is not None else self.b.std(ddof=1)
         start = self.a.size if self.against is not None else min(self.a.size, self.b.size)
         for n in range(start + 1, limit + 1):
-            va, vb = sa**2 / n, sb**2 / n
-            se = math.sqrt(va + vb)
-            df = n - 1 if vb == 0.0 else (va + vb) ** 2 / (va**2 / (n - 1) + vb**2 / (n - 1))
+            se, df = _welch(sa**2, n, None if self.against is not None else sb**2, n)
             half = float(stats.t.ppf(0.5 + LEVEL / 2, df)) * se
             if decide(self.kind, self.diff - half, self.diff + half, self.margin) != "inconclusive":
                 return n
         return None
 
 
-def _standard_error(a: np.ndarray, b: np.ndarray | float) -> tuple[float, float]:
-    """The standard error of `mean(a) − mean(b)` and its degrees of freedom: Welch–Satterthwaite
-    for two groups, `n − 1` where `b` is a fixed value."""
-    a = np.asarray(a, dtype=np.float64)
-    va = a.var(ddof=1) / a.size
-    if isinstance(b, float):
-        return float(np.sqrt(va)), float(a.size - 1)
-    b = np.asarray(b, dtype=np.float64)
-    vb = b.var(ddof=1) / b.size
+def _welch(var_a: float, n_a: int, var_b: float | None, n_b: int) -> tuple[float, float]:
+    """The standard error of a difference of means of groups with sample variances `var_a`,
+    `var_b` and sizes `n_a`, `n_b`, and its Welch–Satterthwaite degrees of freedom; `var_b` None:
+    B is a fixed value (`n_a − 1` degrees of freedom)."""
+    va = var_a / n_a
+    if var_b is None:
+        return math.sqrt(va), float(n_a - 1)
+    vb = var_b / n_b
     if va + vb == 0.0:
         return 0.0, math.nan  # no spread: no interval (the callers refuse it)
-    df = (va + vb) ** 2 / (va**2 / (a.size - 1) + vb**2 / (b.size - 1))
-    return float(np.sqrt(va + vb)), float(df)
+    return math.sqrt(va + vb), (va + vb) ** 2 / (va**2 / (n_a - 1) + vb**2 / (n_b - 1))
+
+
+def _standard_error(a: np.ndarray, b: np.ndarray | float) -> tuple[float, float]:
+    """`_welch` of the per-seed values `a` against `b` (a group, or a fixed value)."""
+    a = np.asarray(a, dtype=np.float64)
+    if isinstance(b, float):
+        return _welch(float(a.var(ddof=1)), a.size, None, 0)
+    b = np.asarray(b, dtype=np.float64)
+    return _welch(float(a.var(ddof=1)), a.size, float(b.var(ddof=1)), b.size)
 
 
 def welch_interval(a: np.ndarray, b: np.ndarray | float, level: float = LEVEL) -> tuple[float, float, float]:
