@@ -489,7 +489,7 @@ def test_the_screen_summary_shows_rewards_in_metres_to_three_significant_digits(
 
 def test_rescore_scores_the_same_trainings_on_another_draw_of_starts(tmp_path, monkeypatch):
     from pst.eval.experiments import group_experiments, second_draw
-    from pst.run import rescore as rescore_module
+    from pst.run import schedule
     from pst.run.rescore import rescore
 
     quiet = {"log": lambda *_: None}
@@ -504,7 +504,7 @@ def test_rescore_scores_the_same_trainings_on_another_draw_of_starts(tmp_path, m
     # Each training is the run's own: its versions are the training's, not re-made.
     assert set(again["trained_with"]) == {"P-seed0", "P-seed1", "T2-seed0", "T2-seed1"}
     # Resumable: a second call scores nothing again.
-    monkeypatch.setattr(rescore_module, "evaluate_checkpoint", lambda *a, **k: pytest.fail("scored twice"))
+    monkeypatch.setattr(schedule, "evaluate_checkpoint", lambda *a, **k: pytest.fail("scored twice"))
     resumed = rescore(tmp_path / "run", 3000, tmp_path / "again", device="cpu", task=ReachTask(), **quiet)
     assert resumed["episodes"] == again["episodes"]
     # The report sees one experiment on the default starts and its second draw.

@@ -22,11 +22,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from pst.eval.records import episode_records, summary
+from pst.eval.records import summary
 from pst.eval.sets import VALIDATION_SEED, load_or_make_eval_sets
 from pst.fileio import read_json, write_json_atomic
 from pst.provenance import versions
-from pst.run.schedule import evaluate_checkpoint
+from pst.run.schedule import EvalJob, score
 
 if TYPE_CHECKING:
     from pst.tasks.base import Task
@@ -89,12 +89,9 @@ def rescore(
         path = out / "eval" / f"{name}.json"
         if not path.exists():
             log(f"rescore: {name} on {len(sets.id)} ID + {len(sets.ood)} OOD starts of seed {eval_seed}")
+            ev = EvalJob(task, sets, ood_distance, eval_seed + seed, cfg["policy"], path, made_with)
             space, lam = run_json["space"]["kind"], run_json["space"]["lam"]
-            result = evaluate_checkpoint(checkpoint, task, sets, dev, seed=eval_seed + seed, progress=False)
-            records = episode_records(result, sets, ood_distance, space=space, lam=lam, policy=cfg["policy"], seed=seed)
-            payload = {"space": space, "lam": lam, "seed": seed, "versions": dict(made_with),
-                       "trained_with": run_json["versions"], "rollout_s": result.seconds, "episodes": records}  # fmt: skip
-            write_json_atomic(path, payload)
+            score(ev, checkpoint, space, lam, seed, run_json["versions"], dev, progress=False)
         scored[name] = read_json(path, "evaluation records", expect=dict)
     records = [r for s in scored.values() for r in s["episodes"]]
     results = {

@@ -89,7 +89,6 @@ def _train_and_evaluate(
     on_epoch_end: Callable[[int, float], None] | None = None,
 ) -> Path:
     """Train (or resume) `job`, then run its evaluation if it has one; its final checkpoint."""
-    from pst.eval.records import episode_records
     from pst.train import train
 
     trained = train(
@@ -103,26 +102,31 @@ def _train_and_evaluate(
         on_epoch_end=on_epoch_end,
     )
     checkpoint = trained.checkpoint
-    ev = job.evaluate
-    if ev is not None:
-        result = evaluate_checkpoint(checkpoint, ev.task, ev.sets, device, seed=ev.seed, progress=progress)
-        kind, lam = job.space.kind, job.space.lam
-        records = episode_records(
-            result, ev.sets, ev.ood_distance, space=kind, lam=lam, policy=ev.policy, seed=job.seed
-        )
-        write_json_atomic(
-            ev.out,
-            {
-                "space": kind,
-                "lam": lam,
-                "seed": job.seed,
-                "versions": dict(ev.made_with),
-                "trained_with": json.loads(trained.run_json.read_text())["versions"],
-                "rollout_s": result.seconds,
-                "episodes": records,
-            },
-        )
+    if job.evaluate is not None:
+        trained_with = json.loads(trained.run_json.read_text())["versions"]
+        score(job.evaluate, checkpoint, job.space.kind, job.space.lam, job.seed, trained_with, device, progress)
     return checkpoint
+
+
+def score(
+    ev: EvalJob,
+    checkpoint: Path,
+    space: str,
+    lam: float | None,
+    seed: int,
+    trained_with: Mapping[str, str],
+    device: str,
+    progress: bool,
+) -> None:
+    """Roll out `checkpoint` (training seed `seed` in `space` at `lam`) on `ev`'s starts and write
+    its per-episode records to `ev.out`, beside the versions that scored and that trained it."""
+    from pst.eval.records import episode_records
+
+    result = evaluate_checkpoint(checkpoint, ev.task, ev.sets, device, seed=ev.seed, progress=progress)
+    records = episode_records(result, ev.sets, ev.ood_distance, space=space, lam=lam, policy=ev.policy, seed=seed)
+    payload = {"space": space, "lam": lam, "seed": seed, "versions": dict(ev.made_with),
+               "trained_with": dict(trained_with), "rollout_s": result.seconds, "episodes": records}  # fmt: skip
+    write_json_atomic(ev.out, payload)
 
 
 def worker_threads(workers: int) -> int:
